@@ -1,0 +1,62 @@
+"""The one spelling of every label, command and control (dataset keys, heads, metrics, docs, plots).
+
+Orders are part of the dataset schema: index ``i`` of an affordance vector is ``AFFORDANCES[i]``.
+"""
+
+from __future__ import annotations
+
+#: The 13 visual affordances of the paper's Table 1, in order. Metres and m/s; see docs/labels.md.
+AFFORDANCES: tuple[str, ...] = (
+    "lead_distance",
+    "lead_speed",
+    "oncoming_distance",
+    "oncoming_speed",
+    "opposite_lane_fraction",
+    "sidewalk_fraction",
+    "intersection_distance",
+    "left_turn_distance",
+    "right_turn_distance",
+    "ped_approaching_lon",
+    "ped_approaching_lat",
+    "ped_departing_lon",
+    "ped_departing_lat",
+)
+
+#: The 8 action primitives (multi-label), in order.
+PRIMITIVES: tuple[str, ...] = (
+    "do_nothing",
+    "speed_up",
+    "slow_down",
+    "halt",
+    "turn_left",
+    "turn_right",
+    "cut_out",
+    "cut_in",
+)
+
+#: High-level route commands; the integer code is the index.
+COMMANDS: tuple[str, ...] = ("follow", "left", "right", "straight")
+
+#: Continuous controls: steer in [-1, 1] (positive = right), throttle and brake in [0, 1].
+CONTROLS: tuple[str, ...] = ("steer", "throttle", "brake")
+
+#: Caps used to fill "nothing there" entries and to scale regressions (metres / m/s).
+DISTANCE_CAP_M: float = 50.0
+SPEED_CAP_MS: float = 20.0
+
+
+def affordance_scales() -> tuple[float, ...]:
+    """Per-affordance divisor that maps raw units to roughly [-1, 1] for regression losses.
+
+    Distances (``*_distance``, ``ped_*``) are divided by :data:`DISTANCE_CAP_M`, speeds by
+    :data:`SPEED_CAP_MS`; fractions are already in [0, 1].
+    """
+    scales = []
+    for name in AFFORDANCES:
+        if name.endswith("_speed"):
+            scales.append(SPEED_CAP_MS)
+        elif name.endswith("_fraction"):
+            scales.append(1.0)
+        else:
+            scales.append(DISTANCE_CAP_M)
+    return tuple(scales)

@@ -1,0 +1,110 @@
+"""A small name -> component registry (after fvcore's, with mmengine's duplicate check).
+
+Research components (encoders, fusion modules, heads, experts, sensors, suites, ...) are chosen by a
+short name in YAML (``encoder: {type: resnet50}``). A registry maps that name to a class or factory,
+fails loudly on duplicates, and lists the valid names when asked for an unknown one.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any, Generic, TypeVar
+
+T = TypeVar("T")
+
+
+class RegistryError(KeyError):
+    """An unknown or duplicate name; ``str()`` gives the one-sentence message."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class Registry(Generic[T]):
+    """Maps short names to components of one kind.
+
+    Args:
+        kind: what the registry holds, used in messages (e.g. ``"encoder"``).
+    """
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self._entries: dict[str, T] = {}
+        self._origins: dict[str, str] = {}
+
+    def register(self, name: str | None = None, obj: T | None = None) -> Any:
+        """Registers ``obj`` under ``name``; usable as ``@REG.register("x")`` or ``REG.register("x", f)``.
+
+        Raises:
+            RegistryError: if ``name`` is already taken (silent overwrites hide plugin clashes).
+        """
+
+        def _add(target: T) -> T:
+            key = name or getattr(target, "__name__", None)
+            if not key:
+                raise ValueError(f"cannot infer a {self.kind} name for {target!r}; pass one")
+            if key in self._entries:
+                if self._entries[key] is target:  # re-importing the same module is harmless
+                    return target
+                raise RegistryError(
+                    f"{self.kind} '{key}' is already registered (by {self._origins[key]}); "
+                    "pick another name"
+                )
+            self._entries[key] = target
+            module = inspect.getmodule(target)
+            self._origins[key] = module.__name__ if module else "<unknown>"
+            return target
+
+        return _add if obj is None else _add(obj)
+
+    def get(self, name: str) -> T:
+        """Returns the component called ``name``.
+
+        Raises:
+            RegistryError: naming the valid choices when ``name`` is unknown.
+        """
+        if name not in self._entries:
+            raise RegistryError(f"unknown {self.kind} '{name}'; valid names: {', '.join(self.names())}")
+        return self._entries[name]
+
+    def build(self, cfg: Mapping[str, Any] | str, **extra: Any) -> Any:
+        """Builds a component from ``{"type": name, **kwargs}`` (or a bare name), plus ``extra`` kwargs."""
+        if isinstance(cfg, str):
+            cfg = {"type": cfg}
+        kwargs = {k: v for k, v in dict(cfg).items() if k != "type"}
+        if "type" not in cfg:
+            raise RegistryError(f"{self.kind} config has no 'type'; valid names: {', '.join(self.names())}")
+        factory: Callable[..., Any] = self.get(cfg["type"])  # type: ignore[assignment]
+        return factory(**kwargs, **extra)
+
+    def names(self) -> list[str]:
+        """The registered names, sorted."""
+        return sorted(self._entries)
+
+    def unregister(self, name: str) -> None:
+        """Removes ``name`` (tests use it to restore global state)."""
+        self._entries.pop(name, None)
+        self._origins.pop(name, None)
+
+    def snapshot(self) -> dict[str, T]:
+        """A copy of the entries, to restore with :meth:`restore`."""
+        return dict(self._entries)
+
+    def restore(self, entries: Mapping[str, T]) -> None:
+        """Restores the entries saved by :meth:`snapshot`."""
+        for key in set(self._entries) - set(entries):
+            self.unregister(key)
+        self._entries.update(entries)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __repr__(self) -> str:
+        return f"Registry({self.kind!r}, {self.names()})"
