@@ -48,8 +48,7 @@ class Registry(Generic[T]):
                 if self._entries[key] is target:  # re-importing the same module is harmless
                     return target
                 raise RegistryError(
-                    f"{self.kind} '{key}' is already registered (by {self._origins[key]}); "
-                    "pick another name"
+                    f"{self.kind} '{key}' is already registered (by {self._origins[key]}); pick another name"
                 )
             self._entries[key] = target
             module = inspect.getmodule(target)
