@@ -35,7 +35,7 @@ CONFIG_GROUPS: dict[str, Registry] = {
 #: modules that register the built-in components (imported lazily: sim never pulls torch and back).
 BUILTIN_MODULES: dict[str, tuple[str, ...]] = {
     "models": ("mtlfd.models.encoders", "mtlfd.models.fusion", "mtlfd.models.heads", "mtlfd.training.losses"),
-    "sim": ("mtlfd.sim.town", "mtlfd.sim.expert", "mtlfd.sim.sensors"),
+    "sim": ("mtlfd.sim.town", "mtlfd.sim.expert", "mtlfd.sim.human", "mtlfd.sim.sensors"),
     "data": ("mtlfd.data.annotate", "mtlfd.data.augment"),
     "eval": ("mtlfd.eval.suites",),
 }

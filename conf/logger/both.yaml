@@ -1,0 +1,4 @@
+# CSV and wandb together.
+defaults:
+  - csv
+  - wandb

@@ -1,0 +1,9 @@
+# Weights & Biases: offline (files under <run folder>/wandb) unless you are logged in or WANDB_MODE=online.
+wandb:
+  _target_: mtlfd.training.loggers.wandb_logger
+  save_dir: ${paths.output_dir}
+  project: mtlfd
+  name: null
+  group: null
+  tags: []
+  log_model: false

@@ -1,0 +1,65 @@
+# The default town: ~3.3 km of two-way road, 120 NPC vehicles and 140 pedestrians (the paper's counts).
+#   mtlfd-generate sim=default            # or override e.g. sim.n_vehicles=60 sim.town.seed=7
+# Every key is checked by mtlfd.sim.config.SimConfig.from_mapping before anything runs.
+town:
+  type: grid
+  seed: 0              # layout seed: a held-out town is one seed away
+  nx: 5                # junctions per row
+  ny: 4                # junctions per column
+  block_length: 140.0  # m between junction centres; 120 NPCs jam in much smaller towns
+  lanes: 1             # per direction
+  lane_width: 3.5      # m
+  remove_fraction: 0.12  # share of grid edges removed -> T junctions and bends
+  speed_limit: 12.0    # m/s on roads (43 km/h)
+  turn_speed_limit: 6.0  # m/s on turning connectors
+  corner_radius: 8.0   # m kerb radius; tighter corners exceed the 35 deg steering lock
+  sidewalk_width: 3.0  # m
+n_vehicles: 120
+n_pedestrians: 140
+sim_hz: 12.0           # physics sub-steps per second
+record_hz: 6.0         # recorded frames and expert decisions per second (paper: 6)
+max_time_s: 300.0      # truncation (routes are 0.3-1.3 km; signals and queues make ~4 m/s averages)
+stuck_s: 90.0          # standing still this long ends the episode ("no passage"; signal queues take ~40 s)
+n_goals: 1             # random goal lanes the route visits (one goal: routes of ~0.3-1 km)
+command_distance_m: 20.0  # turn commands start this far before a junction
+render: true           # false: skip cameras (black rgb) for fast statistics
+lights:                # two-phase signals at 4-way crossings
+  left_s: 5.0          # protected turns open each phase (permissive lefts starve behind oncoming traffic)
+  green_s: 15.0
+  yellow_s: 3.0
+  all_red_s: 2.0        # a left turner still waiting may clear the junction now
+traffic:
+  a_max: 2.0           # m/s^2
+  b_comf: 3.0          # m/s^2
+  b_hard: 8.0          # m/s^2
+  headway_s: 1.2
+  min_gap_m: 2.0
+  speed_factor: [0.8, 1.0]     # desired speed / limit, per NPC
+  sudden_stop_rate: 0.005      # per second per NPC: brake to a halt ("temporal noise", paper 4.1)
+  sudden_stop_s: [2.0, 6.0]    # seconds stopped, uniform
+  deadlock_s: 8.0              # a waiting head then ignores right of way (never conflicts)
+pedestrians:
+  speed: [0.8, 1.8]            # m/s max walking speed, uniform per person
+  crossing_cost: [2.0, 8.0]    # route cost multiplier of road crossings (higher = fewer jaywalkers)
+  max_angle_deg: 40.0          # crossing angle from perpendicular, uniform in [-max, max]
+  gap_m: 15.0                  # wait at the kerb while a moving vehicle is this close
+noise:                         # DART-style noise on the executed controls (paper 4.2)
+  enabled: true
+  onset_rate: [0.05, 0.15]     # events per second, the episode's rate drawn uniformly
+  duration_s: [0.5, 2.0]
+  steer_magnitude: [0.1, 0.35]
+  pedal_magnitude: [0.2, 0.5]
+  steer_share: 0.5
+expert:
+  type: rule_based
+  overtake: true
+sensors:
+  rgb:
+    type: front_camera
+    width: 320
+    height: 180
+    fov_deg: 100.0
+  bev:
+    type: bev
+    size: 128
+    metres: 40.0

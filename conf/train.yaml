@@ -1,0 +1,49 @@
+# Train the MT-LfD network (docs/training.md).
+#   python train.py                                   # the defaults below
+#   python train.py fusion=concat aux=none encoder=small_cnn trainer.max_steps=200
+#   python train.py --cfg job                         # print the composed config
+#   python train.py -m fusion=attention,concat aux=full,none seed=0,1,2   # the paper's ablation grid
+defaults:
+  - _self_
+  - data: default
+  - sim: default
+  - encoder: resnet50
+  - fusion: attention
+  - aux: full
+  - trainer: default
+  - logger: csv
+  - callbacks: default
+  - paths: default
+  - hydra: default
+  - experiment: null
+  - debug: null
+  - optional local: default
+
+task_name: train
+seed: 0
+# resume: "last" = <run folder>/checkpoints/last.ckpt when it exists (fresh start otherwise), or a .ckpt path.
+# Resume a killed run in place: python train.py <same overrides> hydra.run.dir=<its folder> ckpt_path=last
+ckpt_path: null
+# returned by main() for hyper-parameter sweepers
+optimized_metric: val/control_mse
+
+model:
+  history: ${data.history}  # frames per window (5 history + current); encoder in_channels = 3 * history
+  encoder: ${encoder}
+  fusion: ${fusion}
+  feature_dim: 512  # encoder output is projected to this width before fusion
+  channels_last: false  # true on GPUs for faster convolutions
+  heads:
+    affordances: {type: mlp, hidden: [256], dropout: 0.0}
+    primitives: {type: mlp, hidden: [256], dropout: 0.0}
+    controls: {type: control, hidden: [256], dropout: 0.0}
+
+optim:
+  lr: 3.0e-4  # the paper's Adam learning rate
+  betas: [0.9, 0.999]
+  weight_decay: 0.0  # the L2 term is in the loss (aux.gamma), as in eq. 3
+  scheduler:  # the paper: "learning rate decay"; none | step | cosine, counted in optimizer steps
+    type: step
+    step_size: 10000
+    gamma: 0.5
+    min_lr_ratio: 0.01  # cosine only: final lr = lr * min_lr_ratio

@@ -1,0 +1,235 @@
+"""Seeded expert episodes -> the simulator's must-show figures (issue 3), as JSON + a markdown table.
+
+    .venv/bin/python scripts/sim_stats.py --episodes 100          # default town, no cameras (~15 min)
+    .venv/bin/python scripts/sim_stats.py --episodes 5 --sim tiny # a smoke run
+    .venv/bin/python scripts/sim_stats.py --episodes 1 --figures docs/img  # + the docs pictures
+    # shards: --first-seed 1000 --episodes 50 --out a; --first-seed 1050 ... --out b;
+    # then --merge a.json b.json
+
+Per episode it records how it ended, and per frame the ego's and the NPCs' state. Reported:
+success (goal reached) and collision rates; NPC mean speed / speed limit, fraction of NPCs stopped
+and the longest any NPC stood still (a junction deadlock shows as a long wait); the ego's stopped
+frames split by cause (at a stop line it was not admitted past = red light / right of way, behind a
+vehicle, for a pedestrian); overtakes through the opposite lane; and what the noise did: share of
+frames with noise on, mean |executed - clean| with noise on and off (the labels stay clean).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections import Counter
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from mtlfd.paths import REPO_ROOT
+from mtlfd.sim.rollout import Demonstrator
+from mtlfd.sim.traffic import FAR_M
+
+RESULTS = REPO_ROOT / "benchmarks" / "results"
+
+
+def load_sim_config(name: str) -> dict:
+    """``conf/sim/<name>.yaml`` with its defaults list resolved (one level, as Hydra would)."""
+    path = REPO_ROOT / "conf" / "sim" / f"{name}.yaml"
+    cfg = OmegaConf.load(path)
+    base = OmegaConf.create()
+    for entry in cfg.pop("defaults", []):
+        if entry != "_self_":
+            base = OmegaConf.merge(base, OmegaConf.load(path.parent / f"{entry}.yaml"))
+    return OmegaConf.to_container(OmegaConf.merge(base, cfg), resolve=True)
+
+
+def stop_cause(demo: Demonstrator) -> str:
+    """Why the ego stands still: "junction" (not admitted at its line), "vehicle", "pedestrian", "other"."""
+    world, t = demo.world, demo.world.traffic
+    at_line = not world.town.is_connector[world.lane] and not t.admitted[0] and t.leader[0] < 0
+    if at_line and world.town.length[world.lane] - world.lane_s < 12.0 and t.gap[0] < FAR_M:
+        return "junction"
+    if t.leader[0] >= 1:
+        return "vehicle"
+    if demo.expert._pedestrian_gap(world) < 10.0:
+        return "pedestrian"
+    return "other"
+
+
+def run_episode(cfg: dict, seed: int) -> dict:
+    """One episode's figures."""
+    demo = Demonstrator(cfg, seed)
+    stops: Counter = Counter()
+    frames = noisy = 0
+    npc_speed, npc_stopped, diff_on, diff_off = [], [], [], []
+    max_wait = 0.0
+    for record in demo:
+        frames += 1
+        stats = demo.world.npc_stats()
+        npc_speed.append(stats["speed_ratio"])
+        npc_stopped.append(stats["stopped"])
+        max_wait = max(max_wait, stats["max_wait_s"])
+        if record.speed < 0.1:
+            stops[stop_cause(demo)] += 1
+        diff = float(np.abs(record.executed - record.controls).sum())
+        (diff_on if record.noise else diff_off).append(diff)
+        noisy += record.noise
+    return {
+        "seed": seed,
+        "done_reason": record.done_reason,
+        "frames": frames,
+        "route_m": demo.world.route.length_m,
+        "completion": demo.world.route_completion,
+        "overtakes": demo.expert.overtakes,
+        "stopped": {k: v / frames for k, v in stops.items()},
+        "npc_speed_ratio": float(np.mean(npc_speed)),
+        "npc_stopped": float(np.mean(npc_stopped)),
+        "npc_max_wait_s": max_wait,
+        "noise_share": noisy / frames,
+        "noise_diff_on": float(np.mean(diff_on)) if diff_on else 0.0,
+        "noise_diff_off": float(np.mean(diff_off)) if diff_off else 0.0,
+    }
+
+
+def summarise(episodes: list[dict]) -> dict:
+    """Rates and means over episodes."""
+    n = len(episodes)
+    reasons = Counter(e["done_reason"] for e in episodes)
+    frames = np.array([e["frames"] for e in episodes], float)
+
+    def weighted(key: str) -> float:
+        return float(np.average([e[key] for e in episodes], weights=frames))
+
+    stopped = {
+        c: float(np.average([e["stopped"].get(c, 0.0) for e in episodes], weights=frames))
+        for c in ("junction", "vehicle", "pedestrian", "other")
+    }
+    return {
+        "episodes": n,
+        "success": reasons["goal"] / n,
+        "collision": reasons["collision"] / n,
+        "done_reasons": dict(reasons),
+        "mean_completion": float(np.mean([e["completion"] for e in episodes])),
+        "npc_speed_ratio": weighted("npc_speed_ratio"),
+        "npc_stopped": weighted("npc_stopped"),
+        "npc_max_wait_s": float(max(e["npc_max_wait_s"] for e in episodes)),
+        "ego_stopped": stopped,
+        "ego_stopped_not_junction_or_pedestrian": stopped["vehicle"] + stopped["other"],
+        "overtakes": int(sum(e["overtakes"] for e in episodes)),
+        "episodes_with_overtake": sum(e["overtakes"] > 0 for e in episodes) / n,
+        "noise_share": weighted("noise_share"),
+        "noise_diff_on": weighted("noise_diff_on"),
+        "noise_diff_off": weighted("noise_diff_off"),
+    }
+
+
+def markdown(s: dict) -> str:
+    rows = [
+        ("episodes", f"{s['episodes']}"),
+        ("success (goal reached)", f"{100 * s['success']:.0f} %"),
+        ("collision", f"{100 * s['collision']:.0f} %"),
+        ("end reasons", ", ".join(f"{k or 'none'}: {v}" for k, v in sorted(s["done_reasons"].items()))),
+        ("NPC mean speed / limit", f"{s['npc_speed_ratio']:.2f}"),
+        ("NPCs stopped (share of NPC-frames)", f"{100 * s['npc_stopped']:.0f} %"),
+        ("longest NPC standstill", f"{s['npc_max_wait_s']:.0f} s"),
+        (
+            "ego stopped at a stop line (red / right of way)",
+            f"{100 * s['ego_stopped']['junction']:.0f} % of frames",
+        ),
+        ("ego stopped for a pedestrian", f"{100 * s['ego_stopped']['pedestrian']:.0f} % of frames"),
+        (
+            "ego stopped otherwise (queues, other)",
+            f"{100 * s['ego_stopped_not_junction_or_pedestrian']:.0f} % of frames",
+        ),
+        (
+            "overtakes through the opposite lane",
+            f"{s['overtakes']} ({100 * s['episodes_with_overtake']:.0f} % of episodes)",
+        ),
+        ("frames with noise on", f"{100 * s['noise_share']:.0f} %"),
+        (
+            "mean abs(executed - clean), noise on / off",
+            f"{s['noise_diff_on']:.3f} / {s['noise_diff_off']:.3f}",
+        ),
+    ]
+    return "| figure | value |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows) + "\n"
+
+
+def draw_figures(cfg: dict, out_dir: Path, seed: int = 1000) -> list[Path]:
+    """Writes the town map (with the episode's route) and a strip of front-camera / bird's-eye frames."""
+    import cv2
+
+    from mtlfd.sim.config import get_raster
+    from mtlfd.sim.sensors import coloured_raster
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    demo = Demonstrator({**cfg, "render": True}, seed, max_frames=6 * 40)
+    records = list(demo)
+    raster = get_raster(demo.cfg.town)
+    town_map = coloured_raster(raster).copy()
+    route, _ = demo.world.route.pose(np.arange(0.0, demo.world.route.goal_s, 2.0))
+    px = raster.world_to_pixel(route).astype(np.int32)
+    cv2.polylines(town_map, [px.reshape(-1, 1, 2)], False, (230, 40, 40), max(2, town_map.shape[0] // 300))
+    scale = 1000 / max(town_map.shape[:2])
+    town_map = cv2.resize(town_map, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    picks = records[:: max(1, len(records) // 4)][:4]
+    strip = np.concatenate([r.rgb for r in picks], axis=1)
+    width = strip.shape[1] // len(picks)
+    bevs = np.concatenate(
+        [cv2.resize(r.bev, (width, width), interpolation=cv2.INTER_NEAREST) for r in picks], axis=1
+    )
+    paths = [out_dir / "sim_town_map.png", out_dir / "sim_frames.png"]
+    cv2.imwrite(str(paths[0]), cv2.cvtColor(town_map, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(paths[1]), cv2.cvtColor(np.concatenate([strip, bevs]), cv2.COLOR_RGB2BGR))
+    return paths
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--sim", default="default", help="conf/sim/<name>.yaml")
+    parser.add_argument("--first-seed", type=int, default=1000, help="seeds first..first+episodes-1")
+    parser.add_argument("--out", type=Path, default=RESULTS / "sim_stats")
+    parser.add_argument(
+        "--figures", type=Path, default=None, help="also draw the docs figures into this folder"
+    )
+    parser.add_argument(
+        "--merge", type=Path, nargs="+", help="merge the episodes of earlier runs (shards) instead"
+    )
+    args = parser.parse_args()
+    if args.merge:
+        episodes = [e for path in args.merge for e in json.loads(path.read_text())["episodes"]]
+        write(args.out, episodes)
+        return
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    cfg = {**load_sim_config(args.sim), "render": False}
+    if args.figures:
+        print("wrote", *draw_figures(cfg, args.figures, args.first_seed))
+    episodes = []
+    for seed in range(args.first_seed, args.first_seed + args.episodes):
+        episodes.append(run_episode(cfg, seed))
+        e = episodes[-1]
+        print(
+            f"seed {seed}: {e['done_reason']} after {e['frames']} frames, overtakes {e['overtakes']}",
+            flush=True,
+        )
+        write(
+            args.out, episodes, quiet=True
+        )  # a checkpoint after every episode: long runs can be merged early
+    write(args.out, episodes)
+
+
+def write(out: Path, episodes: list[dict], quiet: bool = False) -> None:
+    """Writes ``out``.json (summary + episodes) and ``out``.md (the summary table)."""
+    summary = summarise(episodes)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps({"summary": summary, "episodes": episodes}, indent=2))
+    out.with_suffix(".md").write_text(markdown(summary))
+    if not quiet:
+        print(markdown(summary))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,123 @@
+"""``mtlfd-evaluate``: drive a policy closed-loop on a benchmark suite and score it (Hydra).
+
+    mtlfd-evaluate                                        # the expert on the tiny suite
+    mtlfd-evaluate checkpoint=outputs/train/runs/<time>/checkpoints/best.ckpt suite=town workers=2
+    mtlfd-evaluate checkpoint=... video=true              # + an overlay clip of the first episode(s)
+
+Results go to the run folder as ``closed_loop.json`` + ``closed_loop.md``; when the checkpoint lies
+in a training run folder (``<run>/checkpoints/*.ckpt``) a copy goes next to that run's metrics, where
+``mtlfd-report`` finds it.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from mtlfd.paths import config_dir
+from mtlfd.plugins import load_all
+
+load_all()
+
+
+#: The keys evaluation reads (the rest, e.g. ``paths`` and ``hydra``, is never resolved here).
+KEYS = ("suite", "sim", "policy", "checkpoint", "expert", "workers", "device", "precision", "video",
+        "video_episodes", "video_format", "progress", "out_dir")  # fmt: skip
+
+
+def _plain(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
+    """The :data:`KEYS` of ``cfg`` as plain, resolved values."""
+    if not isinstance(cfg, DictConfig):
+        return dict(cfg)
+    return {
+        key: OmegaConf.to_container(cfg[key], resolve=True) if OmegaConf.is_config(cfg[key]) else cfg[key]
+        for key in KEYS
+        if key in cfg
+    }
+
+
+def policy_spec(cfg: Mapping[str, Any]) -> Any:
+    """The :class:`~mtlfd.eval.runner.PolicySpec` that ``policy`` / ``checkpoint`` name (not yet built)."""
+    from mtlfd.eval.runner import PolicySpec
+
+    if cfg.get("checkpoint"):
+        return PolicySpec(
+            "checkpoint", str(cfg["checkpoint"]), device=cfg["device"], precision=str(cfg["precision"])
+        )
+    if cfg.get("policy", "expert") != "expert":
+        raise ValueError(f"policy must be 'expert' or set checkpoint=PATH, got policy={cfg['policy']!r}")
+    return PolicySpec("expert", expert=cfg.get("expert"))
+
+
+def evaluate(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
+    """Builds the suite, checks the policy against the env, drives every episode and writes results.
+
+    Every check (unknown suite, missing or incompatible checkpoint, bad worker count) runs before the
+    first episode.
+
+    Returns:
+        The results dict of :func:`mtlfd.eval.runner.run_suite` plus ``paths`` (json, md, videos).
+    """
+    from mtlfd.eval import simlink
+    from mtlfd.eval.runner import run_suite, write_results
+    from mtlfd.registries import SUITES
+
+    plain = _plain(cfg)
+    suite = SUITES.build(plain["suite"], sim=plain["sim"])
+    spec = policy_spec(plain)
+    if int(plain["workers"]) < 1:
+        raise ValueError(f"workers must be >= 1, got {plain['workers']}")
+    simlink.preflight(spec, suite)
+    out = Path(plain["out_dir"])
+    videos: list[Path] = []
+
+    def save_video(result: Any) -> None:
+        videos.extend(simlink.save_video(result, out / "videos", plain["video_format"]))
+
+    results = run_suite(
+        suite,
+        spec,
+        workers=int(plain["workers"]),
+        video_episodes=int(plain["video_episodes"]) if plain.get("video") else 0,
+        progress=bool(plain.get("progress", True)),
+        on_result=save_video if plain.get("video") else None,
+    )
+    js, md = write_results(results, out)
+    paths = {"json": js, "markdown": md, "videos": videos}
+    run_dir = _training_run_dir(spec.checkpoint)
+    if run_dir is not None:
+        shutil.copy(js, run_dir / js.name)
+        paths["run_copy"] = run_dir / js.name
+    return {**results, "paths": paths}
+
+
+def _training_run_dir(checkpoint: str | None) -> Path | None:
+    """The training run folder of ``<run>/checkpoints/x.ckpt`` (it has ``.hydra/``), else None."""
+    if not checkpoint:
+        return None
+    run = Path(checkpoint).resolve().parent.parent
+    return run if (run / ".hydra").is_dir() else None
+
+
+@hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="evaluate")
+def main(cfg: DictConfig) -> float:
+    """Evaluates; prints the table and where the results are; returns the mean driving score."""
+    from mtlfd.eval.policy import CheckpointError
+
+    try:
+        results = evaluate(cfg)
+    except (CheckpointError, KeyError, ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"mtlfd-evaluate: {err.args[0] if err.args else err}") from None
+    print(results["paths"]["markdown"].read_text())
+    for key, value in results["paths"].items():
+        print(f"{key}: {value}")
+    return float(results["aggregate"][-1]["driving_score"]["mean"])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""The LightningDataModule that serves demonstration windows to the MT-LfD network.
+
+Batches leave the DataLoader small (frames uint8, channels last) and are finished on the device in
+:meth:`DemoDataModule.on_after_batch_transfer`: converted to float (B, T, 3, H, W) in [0, 1] and, in
+training only, augmented batched (same parameters for all frames of a window). The result follows
+the batch table in ``docs/architecture.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import lightning as L
+import torch
+from torch.utils.data import DataLoader
+
+from mtlfd.data.augment import BatchAugment
+from mtlfd.data.store import read_card
+from mtlfd.data.windows import WindowDataset, collate_batch, load_windows
+
+
+def camera_config(card: Mapping[str, Any]) -> dict[str, Any]:
+    """The front-camera config recorded in a dataset card (``sim.sensors.rgb``, resolved at generation)."""
+    sensors = (card.get("sim") or {}).get("sensors") or {}
+    return dict(sensors.get("rgb") or {})
+
+
+def frames_to_float(frames: torch.Tensor) -> torch.Tensor:
+    """uint8 (B, T, H, W, 3) -> float32 (B, T, 3, H, W) in [0, 1] (the model's frame layout)."""
+    return frames.permute(0, 1, 4, 2, 3).float().div_(255.0)
+
+
+class DemoDataModule(L.LightningDataModule):
+    """Windows of ``history`` frames from a demonstration dataset, split into training and validation.
+
+    Args:
+        path: dataset folder (made by ``mtlfd-generate`` or :func:`mtlfd.data.generate.ensure_dataset`).
+        history: frames per window, current frame included (paper: 6 = 5 history + current).
+        batch_size: windows per batch.
+        val_fraction: share of frames held out as one contiguous tail (paper: 10k of 150k ~ 0.07).
+        num_workers: DataLoader worker processes (0 is fastest when frames are in memory).
+        augment: ``{name: kwargs}`` of AUGMENTATIONS entries applied in training, or ``None``.
+        seed: seed of the shuffling and augmentation generators.
+        memory_budget_gb: decode all frames into memory when they fit in this many GB, else read zarr.
+        pin_memory: pin host batches (useful with a GPU).
+
+    Raises:
+        DatasetError: if ``path`` is not a readable dataset (checked here, before any training).
+        ValueError: for a non-positive history or batch size, or a val_fraction outside [0, 1).
+    """
+
+    def __init__(
+        self,
+        path: str,
+        history: int = 6,
+        batch_size: int = 32,
+        val_fraction: float = 0.07,
+        num_workers: int = 0,
+        augment: Mapping[str, Any] | None = None,
+        seed: int = 0,
+        memory_budget_gb: float = 8.0,
+        pin_memory: bool = False,
+    ) -> None:
+        super().__init__()
+        for name, value in dict(history=history, batch_size=batch_size).items():
+            if int(value) < 1:
+                raise ValueError(f"data.{name} must be >= 1, got {value}")
+        if not 0.0 <= val_fraction < 1.0:
+            raise ValueError(f"data.val_fraction must be in [0, 1), got {val_fraction}")
+        if num_workers < 0:
+            raise ValueError(f"data.num_workers must be >= 0, got {num_workers}")
+        self.path, self.history, self.batch_size = str(path), int(history), int(batch_size)
+        self.val_fraction, self.num_workers, self.seed = float(val_fraction), int(num_workers), int(seed)
+        self.memory_budget_gb, self.pin_memory = float(memory_budget_gb), bool(pin_memory)
+        self.augment = BatchAugment(augment, seed=seed)
+        self.card = read_card(self.path)
+        self.train_set: WindowDataset | None = None
+        self.val_set: WindowDataset | None = None
+        self._image_shape: tuple[int, int] | None = None
+
+    @classmethod
+    def from_cfg(cls, cfg: Mapping[str, Any]) -> DemoDataModule:
+        """Builds from a ``conf/data/*.yaml`` mapping (its ``generate:`` section is ignored here)."""
+        kwargs = {k: v for k, v in dict(cfg).items() if k != "generate"}
+        return cls(**kwargs)
+
+    def setup(self, stage: str | None = None) -> None:
+        """Decodes the dataset into memory once and builds the window datasets (idempotent)."""
+        if self.train_set is not None:
+            return
+        self.train_set, self.val_set, store = load_windows(
+            self.path, self.history, self.val_fraction, self.memory_budget_gb
+        )
+        self._image_shape = store.image_shape()
+
+    @property
+    def data_spec(self) -> dict[str, Any]:
+        """``history``, ``height``, ``width`` and the camera config, stored in checkpoints for the Policy."""
+        if self._image_shape is None:
+            from mtlfd.data.store import DemoStore
+
+            self._image_shape = DemoStore(self.path).image_shape()
+        height, width = self._image_shape
+        return {"history": self.history, "height": height, "width": width, "camera": camera_config(self.card)}
+
+    def _loader(self, dataset: WindowDataset | None, train: bool) -> DataLoader:
+        if dataset is None:
+            raise RuntimeError("DemoDataModule.setup() must run before asking for a dataloader")
+        generator = torch.Generator().manual_seed(self.seed)
+        return DataLoader(
+            dataset,
+            batch_size=self.batch_size,
+            shuffle=train,
+            drop_last=train and len(dataset) > self.batch_size,
+            num_workers=self.num_workers,
+            collate_fn=collate_batch,
+            generator=generator,
+            pin_memory=self.pin_memory,
+            persistent_workers=self.num_workers > 0,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader(self.train_set, train=True)
+
+    def val_dataloader(self) -> DataLoader | list:
+        if self.val_fraction == 0:
+            return []
+        return self._loader(self.val_set, train=False)
+
+    def on_after_batch_transfer(self, batch: dict[str, torch.Tensor], dataloader_idx: int) -> dict:
+        """Frames to float (B, T, 3, H, W) in [0, 1]; augmented only while the trainer is training."""
+        batch = dict(batch)
+        frames = frames_to_float(batch["frames"])
+        training = self.trainer is not None and self.trainer.training
+        batch["frames"] = self.augment(frames, inplace=True) if training and self.augment else frames
+        return batch

@@ -1,0 +1,358 @@
+"""The zarr v3 demonstration store: an atomic episode writer, a checked reader and the dataset card.
+
+Layout (a local folder)::
+
+    PATH/zarr.json              zarr root group
+    PATH/card.json              dataset card: schema version, how it was made, counts, label stats
+    PATH/episodes/ep_000042/    one zarr group per COMPLETE episode (arrays of schema.ARRAYS)
+    PATH/.partial/              episodes being written; never read, cleaned on the next run
+
+An episode is written under ``.partial/`` and then moved into ``episodes/`` with one ``os.rename``
+(atomic on a POSIX filesystem), so a reader or a killed writer never sees half an episode.
+Arrays are compressed with blosc-zstd; frames are chunked by :data:`schema.FRAME_CHUNK` frames.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Iterable, Mapping
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+from zarr.codecs import BloscCodec
+
+from mtlfd.data.schema import ARRAYS, SCHEMA_VERSION, ArraySpec, episode_index, episode_name, validate_episode
+from mtlfd.names import AFFORDANCES, PRIMITIVES
+
+CARD = "card.json"
+EPISODES = "episodes"
+PARTIAL = ".partial"
+#: Frames: one blosc block per chunk (blocksize >= 8 frames), so zstd sees the redundancy *between*
+#: consecutive frames: 25x smaller than raw on the 320x180 camera (default-town dataset,
+#: benchmarks/results/data_pipeline.md) vs 8.5x with blosc's default small blocks and bit-shuffle
+#: (shuffling does nothing for uint8 anyway).
+_FRAME_COMPRESSOR = BloscCodec(cname="zstd", clevel=5, shuffle="noshuffle", blocksize=1 << 23)
+_STEP_COMPRESSOR = BloscCodec(cname="zstd", clevel=5, shuffle="bitshuffle")
+#: Card keys that identify how a dataset is made; a run that disagrees must use another path.
+IDENTITY_KEYS: tuple[str, ...] = ("schema_version", "sim", "base_seed", "annotators", "max_frames")
+#: Card keys recomputed from the episodes (the rest say how the dataset was made).
+SUMMARY_KEYS: tuple[str, ...] = (
+    "schema_version", "created", "updated", "episodes", "frames", "seeds", "frames_per_episode",
+    "done_reasons", "label_stats", "finished",
+)  # fmt: skip
+
+
+class DatasetError(RuntimeError):
+    """A dataset that cannot be read (missing, empty, corrupt, wrong version); the message names the file."""
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _write_json_atomic(path: Path, payload: Mapping[str, Any]) -> None:
+    """Writes JSON to a temp file then replaces ``path``: readers see the old or the new card, never half."""
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}")
+    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def read_card(root: str | Path) -> dict[str, Any]:
+    """Reads and checks ``root/card.json``.
+
+    Raises:
+        DatasetError: if the folder or card is missing, the card is not JSON, or its schema version differs.
+    """
+    root = Path(root)
+    path = root / CARD
+    if not root.is_dir():
+        raise DatasetError(f"no dataset at {root}: the folder does not exist (make it with mtlfd-generate)")
+    if not path.is_file():
+        raise DatasetError(f"{path} is missing: {root} is not an mtlfd dataset (or its creation was cut off)")
+    try:
+        card = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise DatasetError(f"{path} is not valid JSON ({err}); the card is corrupt") from err
+    version = card.get("schema_version") if isinstance(card, dict) else None
+    if version != SCHEMA_VERSION:
+        raise DatasetError(
+            f"{path} has schema version {version!r} but this mtlfd reads version {SCHEMA_VERSION}; "
+            "regenerate the dataset"
+        )
+    return card
+
+
+def create_store(root: str | Path, identity: Mapping[str, Any]) -> dict[str, Any]:
+    """Creates an empty dataset at ``root``, or reopens one made with the same ``identity``.
+
+    Args:
+        root: dataset folder.
+        identity: how the data is made (``sim`` config, ``base_seed``, ``annotators``, ``max_frames``,
+            frame rate, ...); written into the card on creation.
+
+    Returns:
+        The card.
+
+    Raises:
+        DatasetError: if ``root`` holds a dataset made differently (mixing them would corrupt statistics
+            and seeds), or a non-dataset folder with files in it.
+    """
+    root = Path(root)
+    identity = {"schema_version": SCHEMA_VERSION, **identity}
+    if (root / CARD).is_file():
+        card = read_card(root)
+        diff = [k for k in IDENTITY_KEYS if k in identity and card.get(k) != identity[k]]
+        if diff:
+            raise DatasetError(
+                f"{root / CARD} was made with different {', '.join(diff)}; write to a new path or delete it"
+            )
+        return card
+    if root.is_dir() and any(root.iterdir()) and not (root / "zarr.json").is_file():
+        raise DatasetError(f"{root} exists and is not an mtlfd dataset; pick an empty or new folder")
+    group = zarr.open_group(root, mode="a")
+    group.require_group(EPISODES)
+    (root / PARTIAL).mkdir(exist_ok=True)
+    card = {**identity, "created": _now(), "episodes": 0, "frames": 0}
+    _write_json_atomic(root / CARD, card)
+    return card
+
+
+def complete_episodes(root: str | Path) -> dict[int, Path]:
+    """Index -> folder of every complete episode (only those moved into ``episodes/``)."""
+    folder = Path(root) / EPISODES
+    found: dict[int, Path] = {}
+    if folder.is_dir():
+        for entry in folder.iterdir():
+            index = episode_index(entry.name)
+            if index is not None and (entry / "zarr.json").is_file():
+                found[index] = entry
+    return dict(sorted(found.items()))
+
+
+def discard_partials(root: str | Path, shard: int = 0, num_shards: int = 1) -> list[str]:
+    """Deletes the half-written episodes of one shard (index % num_shards == shard); returns their names.
+
+    A shard cleans only its own indices, so machines writing other shards into the same folder keep
+    their in-progress episodes.
+    """
+    folder = Path(root) / PARTIAL
+    removed = []
+    for entry in folder.iterdir() if folder.is_dir() else ():
+        index = episode_index(entry.name.split(".")[0])
+        if index is None or index % num_shards == shard:
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry.name)
+    return removed
+
+
+def write_episode(
+    root: str | Path, index: int, arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any]
+) -> Path:
+    """Writes one complete episode, visible to readers only once every chunk is on disk.
+
+    Args:
+        root: dataset folder made by :func:`create_store`.
+        index: episode index (its seed is ``base_seed + index``).
+        arrays: every array of :data:`schema.ARRAYS`, time first (extra arrays, e.g. a user
+            annotator's output, are stored too, chunked like the small per-step arrays).
+        attrs: JSON-able episode metadata (seed, done reason, label counts).
+
+    Returns:
+        The episode folder.
+
+    Raises:
+        ValueError: if ``arrays`` do not match the schema (checked before anything is written).
+    """
+    root = Path(root)
+    length = validate_episode(arrays)
+    name = episode_name(index)
+    final = root / EPISODES / name
+    tmp = root / PARTIAL / f"{name}.{uuid.uuid4().hex[:8]}"
+    group = zarr.open_group(tmp, mode="w", attributes={**attrs, "frames": length})
+    for key, values in arrays.items():
+        spec = ARRAYS.get(key, ArraySpec(np.asarray(values).dtype.str, ()))  # user annotator outputs
+        data = np.ascontiguousarray(values, dtype=spec.dtype)
+        out = group.create_array(
+            key,
+            shape=data.shape,
+            dtype=data.dtype,
+            chunks=spec.chunks(data.shape),
+            compressors=_FRAME_COMPRESSOR if spec.image else _STEP_COMPRESSOR,
+            # Empty chunks are written too, so a missing chunk file always means damage.
+            config={"write_empty_chunks": True},
+        )
+        out[...] = data
+    try:
+        os.rename(tmp, final)
+    except OSError:  # another writer finished the same episode first: keep theirs
+        shutil.rmtree(tmp, ignore_errors=True)
+    return final
+
+
+def _expected_chunks(array: zarr.Array) -> list[Path]:
+    grid = [range(-(-s // c)) for s, c in zip(array.shape, array.chunks, strict=True)]
+    return [Path("c", *map(str, idx)) for idx in np.ndindex(*[len(g) for g in grid])]
+
+
+def read_array(folder: Path, key: str, selection: slice | tuple = slice(None)) -> np.ndarray:
+    """Reads ``folder/key`` (or a time ``selection`` of it), checking that no chunk is missing or corrupt.
+
+    Raises:
+        DatasetError: naming the array or the damaged chunk file.
+    """
+    where = folder / key
+    try:
+        array = zarr.open_array(where, mode="r")
+    except Exception as err:  # zarr raises several types for unreadable metadata
+        raise DatasetError(f"{where}: array metadata is missing or corrupt ({err})") from err
+    missing = [c for c in _expected_chunks(array) if not (where / c).is_file()]
+    if missing:
+        raise DatasetError(f"{where / missing[0]}: chunk file is missing (truncated episode)")
+    try:
+        return np.asarray(array[selection])
+    except Exception as err:
+        raise DatasetError(f"{_find_bad_chunk(array, where)}: chunk is corrupt or truncated ({err})") from err
+
+
+def _find_bad_chunk(array: zarr.Array, where: Path) -> Path:
+    """The first chunk file of ``array`` that fails to decode (``where`` if none does alone)."""
+    for chunk in _expected_chunks(array):
+        block = tuple(int(i) for i in chunk.parts[1:])
+        try:
+            array.get_block_selection(block)
+        except Exception:
+            return where / chunk
+    return where
+
+
+class DemoStore:
+    """Read access to a dataset folder: the card, the complete episodes and their arrays.
+
+    Args:
+        root: dataset folder.
+
+    Raises:
+        DatasetError: if the dataset is missing, has another schema version, or holds no complete episode.
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.card = read_card(self.root)
+        self.episodes = complete_episodes(self.root)
+        if not self.episodes:
+            raise DatasetError(
+                f"{self.root / EPISODES} holds no complete episode; run mtlfd-generate to fill it"
+            )
+
+    def attrs(self, index: int) -> dict[str, Any]:
+        """Metadata of episode ``index`` (seed, frames, done reason, label counts)."""
+        path = self.episodes[index] / "zarr.json"
+        try:
+            return dict(json.loads(path.read_text()).get("attributes", {}))
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise DatasetError(f"{path} is corrupt ({err})") from err
+
+    def lengths(self) -> dict[int, int]:
+        """Frames per complete episode."""
+        return {i: int(self.attrs(i)["frames"]) for i in self.episodes}
+
+    def read(self, index: int, key: str, selection: slice | tuple = slice(None)) -> np.ndarray:
+        """One array (or a time slice) of episode ``index``."""
+        return read_array(self.episodes[index], key, selection)
+
+    def image_shape(self) -> tuple[int, int]:
+        """(height, width) of the front camera frames, in pixels."""
+        first = next(iter(self.episodes.values()))
+        shape = zarr.open_array(first / "rgb", mode="r").shape
+        return int(shape[1]), int(shape[2])
+
+    def load(self, keys: Iterable[str]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Decodes ``keys`` of every episode into memory, concatenated along time.
+
+        Returns:
+            ``(arrays, starts)``: arrays with all episodes back to back, and the (E+1,) frame offsets
+            of the episodes in that order (episode ``e`` spans ``starts[e]:starts[e+1]``).
+        """
+        keys = list(keys)
+        first = next(iter(self.episodes.values()))
+        unknown = [k for k in keys if not (first / k / "zarr.json").is_file()]
+        if unknown:
+            raise DatasetError(f"{first} has no arrays {unknown}; valid: {', '.join(ARRAYS)}")
+        lengths = self.lengths()
+        starts = np.concatenate([[0], np.cumsum(list(lengths.values()))]).astype(np.int64)
+        out = {}
+        for key in keys:
+            parts = [self.read(i, key) for i in self.episodes]
+            out[key] = np.concatenate(parts) if len(parts) > 1 else parts[0]
+        return out, starts
+
+
+def label_statistics(store: DemoStore) -> dict[str, Any]:
+    """Frame counts and label frequencies over the whole dataset (written into the card, shown by ``info``).
+
+    A "pedestrian near" frame has an approaching or departing pedestrian within 20 m ahead; "in the
+    opposite lane" means ``opposite_lane_fraction`` > 0.1 (an overtake or a wide turn).
+    """
+    arrays, _ = store.load(["affordances", "affordance_mask", "primitives", "noise", "speed", "command"])
+    aff, mask = arrays["affordances"], arrays["affordance_mask"]
+    col = {name: i for i, name in enumerate(AFFORDANCES)}
+    frames = len(aff)
+    ped_lon = [col["ped_approaching_lon"], col["ped_departing_lon"]]
+    ped_near = (mask[:, ped_lon] & (np.abs(aff[:, ped_lon]) < 20.0)).any(axis=1)
+    return {
+        "frames": frames,
+        "vehicle_ahead": float(mask[:, col["lead_distance"]].mean()),
+        "oncoming_vehicle": float(mask[:, col["oncoming_distance"]].mean()),
+        "pedestrian_near": float(ped_near.mean()),
+        "opposite_lane": float((aff[:, col["opposite_lane_fraction"]] > 0.1).mean()),
+        "sidewalk": float((aff[:, col["sidewalk_fraction"]] > 0.1).mean()),
+        "noise": float(arrays["noise"].mean()),
+        "stopped": float((arrays["speed"] < 0.5).mean()),
+        "mean_speed_ms": float(arrays["speed"].mean()),
+        "primitives": {p: float(arrays["primitives"][:, i].mean()) for i, p in enumerate(PRIMITIVES)},
+        "commands": np.bincount(arrays["command"].astype(np.int64), minlength=4).tolist(),
+    }
+
+
+def update_card(root: str | Path, **fields: Any) -> dict[str, Any]:
+    """Sets ``fields`` in the card (atomically) and returns it."""
+    card = {**read_card(root), **fields}
+    _write_json_atomic(Path(root) / CARD, card)
+    return card
+
+
+def refresh_card(root: str | Path) -> dict[str, Any]:
+    """Recomputes the card's counts and label statistics from the complete episodes on disk.
+
+    Called at the end of every generation run (and by ``mtlfd-dataset merge``); the episodes are the
+    truth, the card a summary of them, so a card left stale by a killed run is repaired here.
+    """
+    root = Path(root)
+    card = read_card(root)
+    episodes = complete_episodes(root)
+    card.update(episodes=len(episodes), frames=0, updated=_now())
+    if episodes:
+        store = DemoStore(root)
+        lengths = store.lengths()
+        card.update(
+            frames=int(sum(lengths.values())),
+            seeds=[int(store.attrs(i)["seed"]) for i in store.episodes],
+            frames_per_episode={"min": min(lengths.values()), "max": max(lengths.values())},
+            done_reasons=_count(store.attrs(i).get("done_reason", "") for i in store.episodes),
+            label_stats=label_statistics(store),
+        )
+    _write_json_atomic(root / CARD, card)
+    return card
+
+
+def _count(values: Iterable[str]) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for value in values:
+        counts[value or "max_frames"] = counts.get(value or "max_frames", 0) + 1
+    return counts

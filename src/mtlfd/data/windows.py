@@ -1,0 +1,157 @@
+"""Training windows: ``history`` consecutive frames of one episode, ending at the labelled current frame.
+
+Episodes are laid back to back in one time axis (``starts`` holds their offsets). The validation set
+is the last ``val_fraction`` of that axis — whole episodes at the end plus the tail of the episode
+the cut falls in — so, like the paper's held-out 10,000-frame sequence, it is contiguous driving the
+training set never sees. Windows are built inside *segments* (an episode, or a part of one split by
+the cut), so no window crosses an episode boundary or mixes training and validation frames.
+
+Frames are served from memory (decoded once, uint8) when they fit in ``memory_budget_gb``, else read
+from zarr per window. ``__getitems__`` gathers a whole batch with one fancy index, which is what makes
+the in-memory path fast (thousands of windows/s on one core).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from mtlfd.data.schema import TRAINING_KEYS
+from mtlfd.data.store import DatasetError, DemoStore
+
+#: Per-frame label arrays of a batch and the dtype they are served in.
+LABEL_DTYPES: dict[str, torch.dtype] = {
+    "speed": torch.float32,
+    "command": torch.int64,
+    "controls": torch.float32,
+    "affordances": torch.float32,
+    "affordance_mask": torch.bool,
+    "primitives": torch.float32,
+}
+
+
+def split_segments(starts: np.ndarray, val_fraction: float) -> tuple[list[range], list[range]]:
+    """Cuts the episodes laid end to end into training and validation segments.
+
+    Args:
+        starts: (E+1,) frame offsets of the episodes (episode ``e`` = ``starts[e]:starts[e+1]``).
+        val_fraction: share of all frames held out at the end of the time axis, in [0, 1).
+
+    Returns:
+        ``(train, val)`` lists of frame ranges, each inside one episode.
+    """
+    if not 0.0 <= val_fraction < 1.0:
+        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+    cut = int(starts[-1]) - round(int(starts[-1]) * val_fraction)
+    train, val = [], []
+    for a, b in zip(starts[:-1].tolist(), starts[1:].tolist(), strict=True):
+        if a < cut:
+            train.append(range(a, min(b, cut)))
+        if b > cut:
+            val.append(range(max(a, cut), b))
+    return train, val
+
+
+def window_ends(segments: Sequence[range], history: int) -> np.ndarray:
+    """Index of the current (last) frame of every window of ``history`` frames that fits in a segment."""
+    ends = [np.arange(seg.start + history - 1, seg.stop) for seg in segments if len(seg) >= history]
+    return np.concatenate(ends).astype(np.int64) if ends else np.zeros(0, np.int64)
+
+
+class WindowDataset(Dataset):
+    """Windows of ``history`` frames (oldest first) with the labels of the last frame.
+
+    An item is a dict: ``frames`` uint8 (T, H, W, 3) plus the labels of :data:`LABEL_DTYPES`; a
+    batch from :meth:`__getitems__` has a leading batch axis. Conversion to float (B, T, 3, H, W)
+    and augmentation happen after the transfer to the device (see ``DemoDataModule``).
+
+    Args:
+        frames: (N, H, W, 3) uint8 in memory, or a :class:`ZarrFrames` reading from disk.
+        labels: per-frame label arrays of length N.
+        ends: current-frame indices of the windows (from :func:`window_ends`).
+        history: frames per window.
+    """
+
+    def __init__(
+        self,
+        frames: np.ndarray | ZarrFrames,
+        labels: Mapping[str, np.ndarray],
+        ends: np.ndarray,
+        history: int,
+    ) -> None:
+        self.frames, self.labels, self.ends, self.history = frames, dict(labels), ends, history
+        self._offsets = np.arange(-history + 1, 1, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return len(self.ends)
+
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+        """A whole batch at once: one gather for the frames, one per label."""
+        ends = self.ends[np.asarray(indices, dtype=np.int64)]
+        batch = {"frames": torch.from_numpy(self.frames[ends[:, None] + self._offsets])}
+        for key, dtype in LABEL_DTYPES.items():
+            batch[key] = torch.from_numpy(np.ascontiguousarray(self.labels[key][ends])).to(dtype)
+        return batch
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return {k: v[0] for k, v in self.__getitems__([index]).items()}
+
+
+def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """``collate_fn`` for a dataset whose ``__getitems__`` already returns a batch."""
+    return batch
+
+
+class ZarrFrames:
+    """Frames read from the store per window when the dataset does not fit in memory (~2.5 ms/window).
+
+    Indexing with an (B, T) array of global frame indices returns (B, T, H, W, 3) uint8; each row must
+    lie inside one episode (windows never cross one), so a row is one contiguous zarr slice.
+    """
+
+    def __init__(self, store: DemoStore, starts: np.ndarray) -> None:
+        self.store, self.starts = store, starts
+        self.episodes = list(store.episodes)
+
+    def __getitem__(self, rows: np.ndarray) -> np.ndarray:
+        out = []
+        for row in np.atleast_2d(rows):
+            e = int(np.searchsorted(self.starts, row[0], side="right") - 1)
+            local = slice(int(row[0] - self.starts[e]), int(row[-1] - self.starts[e]) + 1)
+            out.append(self.store.read(self.episodes[e], "rgb", local))
+        return np.stack(out)
+
+
+def load_windows(
+    path: str, history: int, val_fraction: float, memory_budget_gb: float
+) -> tuple[WindowDataset, WindowDataset, DemoStore]:
+    """Opens the dataset at ``path`` and builds the training and validation window datasets.
+
+    Raises:
+        DatasetError: if the dataset is unreadable, or too short for one window of ``history`` frames.
+    """
+    store = DemoStore(path)
+    labels, starts = store.load([k for k in TRAINING_KEYS if k != "rgb"])
+    height, width = store.image_shape()
+    frame_bytes = int(starts[-1]) * height * width * 3
+    frames: np.ndarray | ZarrFrames
+    if frame_bytes <= memory_budget_gb * 1e9:
+        frames = store.load(["rgb"])[0]["rgb"]
+    else:
+        frames = ZarrFrames(store, starts)
+    train, val = split_segments(starts, val_fraction)
+    train_ends, val_ends = window_ends(train, history), window_ends(val, history)
+    if len(train_ends) == 0:
+        raise DatasetError(f"{path} has no training window of {history} frames; generate longer episodes")
+    if val_fraction > 0 and len(val_ends) == 0:
+        raise DatasetError(
+            f"{path}: val_fraction={val_fraction} holds out fewer than history={history} frames; raise it"
+        )
+    return (
+        WindowDataset(frames, labels, train_ends, history),
+        WindowDataset(frames, labels, val_ends, history),
+        store,
+    )

@@ -1,0 +1,250 @@
+"""Closed-loop driving metrics: per-step facts -> per-episode scores -> mean and 95% CI over seeds.
+
+The scores follow the CARLA benchmarks driving papers report:
+
+* **success** (NoCrash rule): the final goal was reached and nothing was hit on the way.
+* **route completion** in [0, 1]: the fraction of the planned route driven (from the env).
+* **collisions** with vehicles / pedestrians / static objects (counts).
+* **time in the opposite lane / on the sidewalk**: the true ``opposite_lane_fraction`` and
+  ``sidewalk_fraction`` affordances integrated over time, as seconds and as a fraction of the episode.
+* **infractions per km**: collisions + red lights run + sidewalk entries + opposite-lane entries,
+  divided by the distance driven (CoRL2017 reports "km between infractions"; we report the inverse so
+  that a policy that never moves is not rewarded with an infinite distance).
+* **driving score** (CARLA leaderboard): ``route_completion * prod(penalty ** count)``, with the
+  leaderboard's coefficients for collisions and red lights and 0.8 per sidewalk entry (our stand-in
+  for the leaderboard's "outside route lanes" rule). Opposite-lane driving is reported but not
+  penalised: the demonstrator overtakes through the opposite lane on purpose.
+* **average speed** in m/s over the episode.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Leaderboard-style multiplicative penalty per infraction (CARLA leaderboard 1.0 coefficients).
+PENALTIES: dict[str, float] = {
+    "collision_pedestrian": 0.50,
+    "collision_vehicle": 0.60,
+    "collision_static": 0.65,
+    "red_light": 0.70,
+    "sidewalk_entry": 0.80,
+}
+
+COLLISION_KINDS: tuple[str, ...] = ("vehicle", "pedestrian", "static")
+
+#: A frame counts as "in" the opposite lane / on the sidewalk when that fraction of the ego exceeds this.
+ENTRY_THRESHOLD: float = 0.5
+
+#: The per-episode scores that are aggregated (the keys of :meth:`EpisodeMetrics.scores`).
+SCORE_KEYS: tuple[str, ...] = (
+    "success",
+    "route_completion",
+    "driving_score",
+    "infraction_penalty",
+    "collision_vehicle",
+    "collision_pedestrian",
+    "collision_static",
+    "red_light",
+    "sidewalk_entry",
+    "opposite_lane_entry",
+    "opposite_lane_time_frac",
+    "sidewalk_time_frac",
+    "infractions_per_km",
+    "avg_speed_ms",
+    "distance_m",
+    "duration_s",
+)
+
+
+@dataclass(frozen=True)
+class StepFacts:
+    """What one env step tells the benchmark (translated from the env's ``info`` by the runner).
+
+    Attributes:
+        dt: simulated seconds covered by the step.
+        speed: ego speed after the step, m/s.
+        distance: metres driven during the step.
+        opposite_lane_fraction: fraction of the ego's footprint in the opposite lane, [0, 1].
+        sidewalk_fraction: fraction of the ego's footprint on the sidewalk, [0, 1].
+        collision: ``"vehicle"``, ``"pedestrian"``, ``"static"`` or ``None``.
+        red_light: True when the ego crossed a stop line on red during the step.
+        route_completion: fraction of the route driven so far, [0, 1].
+        goal_reached: True when the final goal was reached during the step.
+    """
+
+    dt: float
+    speed: float
+    distance: float
+    opposite_lane_fraction: float = 0.0
+    sidewalk_fraction: float = 0.0
+    collision: str | None = None
+    red_light: bool = False
+    route_completion: float = 0.0
+    goal_reached: bool = False
+
+
+@dataclass
+class EpisodeMetrics:
+    """Accumulates :class:`StepFacts` of one episode; :meth:`scores` gives its metrics."""
+
+    duration_s: float = 0.0
+    distance_m: float = 0.0
+    opposite_lane_s: float = 0.0
+    sidewalk_s: float = 0.0
+    route_completion: float = 0.0
+    goal_reached: bool = False
+    end_reason: str = ""
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(_COUNT_KEYS, 0))
+    _in_opposite: bool = False
+    _on_sidewalk: bool = False
+
+    def add(self, facts: StepFacts) -> None:
+        """Adds one step."""
+        if facts.dt <= 0:
+            raise ValueError(f"a step must cover a positive time, got dt={facts.dt} s")
+        self.duration_s += facts.dt
+        self.distance_m += max(facts.distance, 0.0)
+        self.opposite_lane_s += facts.dt * float(np.clip(facts.opposite_lane_fraction, 0.0, 1.0))
+        self.sidewalk_s += facts.dt * float(np.clip(facts.sidewalk_fraction, 0.0, 1.0))
+        self.route_completion = max(self.route_completion, float(np.clip(facts.route_completion, 0, 1)))
+        self.goal_reached = self.goal_reached or facts.goal_reached
+        if facts.collision is not None:
+            if facts.collision not in COLLISION_KINDS:
+                raise ValueError(f"unknown collision kind '{facts.collision}'; valid: {COLLISION_KINDS}")
+            self.counts[f"collision_{facts.collision}"] += 1
+        self.counts["red_light"] += int(facts.red_light)
+        # entries are rising edges, so a long stretch in the opposite lane is one infraction, not many
+        in_opposite = facts.opposite_lane_fraction > ENTRY_THRESHOLD
+        on_sidewalk = facts.sidewalk_fraction > ENTRY_THRESHOLD
+        self.counts["opposite_lane_entry"] += int(in_opposite and not self._in_opposite)
+        self.counts["sidewalk_entry"] += int(on_sidewalk and not self._on_sidewalk)
+        self._in_opposite, self._on_sidewalk = in_opposite, on_sidewalk
+
+    @property
+    def collisions(self) -> int:
+        """Collisions of any kind."""
+        return sum(self.counts[f"collision_{kind}"] for kind in COLLISION_KINDS)
+
+    def infraction_penalty(self) -> float:
+        """The product of the leaderboard penalties, one factor per infraction, in (0, 1]."""
+        return float(math.prod(coef ** self.counts[key] for key, coef in PENALTIES.items()))
+
+    def scores(self) -> dict[str, float]:
+        """The episode's metrics (keys :data:`SCORE_KEYS`)."""
+        success = self.goal_reached and self.collisions == 0
+        route = 1.0 if success else self.route_completion
+        infractions = sum(self.counts.values())
+        km = self.distance_m / 1000.0
+        duration = max(self.duration_s, 1e-9)
+        return {
+            "success": float(success),
+            "route_completion": route,
+            "driving_score": route * self.infraction_penalty(),
+            "infraction_penalty": self.infraction_penalty(),
+            **{key: float(value) for key, value in self.counts.items()},
+            "opposite_lane_time_frac": self.opposite_lane_s / duration,
+            "sidewalk_time_frac": self.sidewalk_s / duration,
+            # no distance driven: infractions are charged against a nominal 1 m so that they still count
+            "infractions_per_km": infractions / max(km, 1e-3),
+            "avg_speed_ms": self.distance_m / duration,
+            "distance_m": self.distance_m,
+            "duration_s": self.duration_s,
+        }
+
+
+_COUNT_KEYS: tuple[str, ...] = (
+    "collision_vehicle",
+    "collision_pedestrian",
+    "collision_static",
+    "red_light",
+    "sidewalk_entry",
+    "opposite_lane_entry",
+)
+
+# Two-sided 95% Student-t quantiles t_{0.975, df} for df = 1..30 (beyond that the normal 1.96 is
+# within 2%). A table keeps scipy out of the dependencies.
+_T975 = (
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+    2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
+    2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+)  # fmt: skip
+
+
+def t_quantile_975(df: int) -> float:
+    """The 97.5% quantile of Student's t with ``df`` degrees of freedom (two-sided 95% CI)."""
+    if df < 1:
+        raise ValueError(f"a confidence interval needs at least 2 samples (df >= 1), got df={df}")
+    return _T975[df - 1] if df <= len(_T975) else 1.96
+
+
+def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and 95% CI half-width (Student t) of ``values``; half-width is NaN for one value."""
+    x = np.asarray(values, dtype=np.float64)
+    if x.size == 0:
+        raise ValueError("cannot aggregate an empty list of values")
+    if x.size == 1:
+        return float(x[0]), float("nan")
+    half = t_quantile_975(x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
+    return float(x.mean()), float(half)
+
+
+def aggregate(
+    episodes: Iterable[Mapping[str, object]], group_by: Sequence[str] = ("task", "traffic", "town")
+) -> list[dict[str, object]]:
+    """Mean and 95% CI over seeds, per group of episodes and over all of them.
+
+    Each episode row holds its ``seed``, the ``group_by`` keys and the :data:`SCORE_KEYS`. Episodes are
+    first averaged within a seed, then the per-seed means are averaged with a t-interval over seeds
+    (the seeds are the independent repetitions; episodes of one seed share its traffic draws).
+
+    Returns:
+        One row per group (plus a final ``"all"`` row): the group keys, ``n_seeds``, ``n_episodes`` and
+        ``{metric: {"mean": m, "ci95": h}}`` for every score.
+    """
+    rows = list(episodes)
+    if not rows:
+        raise ValueError("no episodes to aggregate")
+    groups: dict[tuple[object, ...], list[Mapping[str, object]]] = {}
+    for row in rows:
+        groups.setdefault(tuple(row[k] for k in group_by), []).append(row)
+    out = [
+        {**dict(zip(group_by, key, strict=True)), **_seed_stats(members)}
+        for key, members in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0])))
+    ]
+    out.append({**dict.fromkeys(group_by, "all"), **_seed_stats(rows)})
+    return out
+
+
+def _seed_stats(rows: Sequence[Mapping[str, object]]) -> dict[str, object]:
+    """Per-seed means of every score, then mean + CI over seeds."""
+    by_seed: dict[object, list[Mapping[str, object]]] = {}
+    for row in rows:
+        by_seed.setdefault(row["seed"], []).append(row)
+    stats: dict[str, object] = {"n_seeds": len(by_seed), "n_episodes": len(rows)}
+    for key in SCORE_KEYS:
+        per_seed = [float(np.mean([float(r[key]) for r in members])) for members in by_seed.values()]
+        mean, half = mean_ci95(per_seed)
+        stats[key] = {"mean": mean, "ci95": half}
+    return stats
+
+
+def episode_row(meta: Mapping[str, object], metrics: EpisodeMetrics) -> dict[str, object]:
+    """One JSON-ready row: the episode's identity (``meta``), its end reason and its scores."""
+    return {**meta, "end_reason": metrics.end_reason, **metrics.scores()}
+
+
+__all__ = [
+    "COLLISION_KINDS",
+    "PENALTIES",
+    "SCORE_KEYS",
+    "EpisodeMetrics",
+    "StepFacts",
+    "aggregate",
+    "episode_row",
+    "mean_ci95",
+    "t_quantile_975",
+]

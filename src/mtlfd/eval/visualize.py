@@ -1,0 +1,309 @@
+"""Interpretability views: the front camera with what the network believes, frame by frame.
+
+Each video frame is the camera image (scaled up) with, beside it, the predicted vs true affordances
+(raw units), the predicted primitive probabilities, and below it the command, the controls (predicted
+and, when known, the expert's) and the weights of both attention stages as heat strips — speed and
+command attending over the image feature slots, predicted affordances and primitives attending over
+the observation feature. That is the paper's transparency claim made visible: you can watch which
+feature slots the command selects at a junction.
+
+Used by ``mtlfd-evaluate ... video=true`` (closed-loop rollouts) and by :class:`AttentionClipCallback`
+(a short clip of the validation sequence at every validation epoch).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from lightning.pytorch.loggers import WandbLogger
+
+from mtlfd.names import AFFORDANCES, COMMANDS, CONTROLS, PRIMITIVES, affordance_scales
+
+#: The attention stages in drawing order: stage 1 (over the image feature), stage 2 (over the observation).
+ATTENTION_KEYS: tuple[str, ...] = ("speed", "command", "affordances", "primitives")
+
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+_ROW = 15  # pixels per text row
+_WHITE, _GREY, _GREEN, _ORANGE, _CYAN = (
+    (235, 235, 235),
+    (130, 130, 130),
+    (90, 200, 90),
+    (240, 160, 40),
+    (80, 200, 230),
+)
+
+
+@dataclass
+class FrameInfo:
+    """What one overlay frame shows (numpy arrays; ``None`` hides a field).
+
+    Attributes:
+        rgb: (H, W, 3) uint8 camera frame (the current one).
+        command: index into ``names.COMMANDS``.
+        speed: ego speed, m/s.
+        controls: (3,) predicted (steer, throttle, brake).
+        expert_controls: (3,) the expert's (steer, throttle, brake) at this frame, when known.
+        affordances: (13,) predicted affordances in raw units (m, m/s, fractions).
+        true_affordances: (13,) ground truth in raw units; ``affordance_mask`` (13,) marks valid entries.
+        primitive_probs: (8,) sigmoid of the primitive logits.
+        attention: stage name -> (K,) weights (a concat network has none).
+    """
+
+    rgb: np.ndarray
+    command: int
+    speed: float
+    controls: np.ndarray
+    expert_controls: np.ndarray | None = None
+    affordances: np.ndarray | None = None
+    true_affordances: np.ndarray | None = None
+    affordance_mask: np.ndarray | None = None
+    primitive_probs: np.ndarray | None = None
+    attention: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+
+def frame_info_from_output(
+    rgb: np.ndarray, command: int, speed: float, output: Mapping[str, Any], index: int = 0, **truth: Any
+) -> FrameInfo:
+    """Builds a :class:`FrameInfo` from sample ``index`` of a network output dict (tensors or arrays).
+
+    The network's affordances are normalised; they are scaled back to raw units here.
+    """
+
+    def row(value: Any) -> np.ndarray:
+        array = value.detach().float().cpu().numpy() if hasattr(value, "detach") else np.asarray(value)
+        return array[index]
+
+    attention = {k: row(v) for k, v in (output.get("attention") or {}).items() if v is not None}
+    return FrameInfo(
+        rgb=rgb,
+        command=int(command),
+        speed=float(speed),
+        controls=row(output["controls"]),
+        affordances=row(output["affordances"]) * np.asarray(affordance_scales()),
+        primitive_probs=1.0 / (1.0 + np.exp(-row(output["primitive_logits"]))),
+        attention=attention,
+        **truth,
+    )
+
+
+def _text(img: np.ndarray, text: str, x: int, y: int, color: tuple[int, int, int] = _WHITE) -> None:
+    cv2.putText(img, text, (x, y), _FONT, 0.38, color, 1, cv2.LINE_AA)
+
+
+def _hbar(
+    img: np.ndarray, x: int, y: int, w: int, value: float, color: tuple[int, int, int], signed: bool = False
+) -> None:
+    """A horizontal bar of ``value`` in [0, 1] (or [-1, 1] from the middle when ``signed``)."""
+    cv2.rectangle(img, (x, y - 9), (x + w, y), (60, 60, 60), -1)
+    value = float(np.clip(value, -1.0 if signed else 0.0, 1.0))
+    if signed:
+        mid = x + w // 2
+        cv2.rectangle(img, (mid, y - 9), (mid + int(value * w / 2), y), color, -1)
+    else:
+        cv2.rectangle(img, (x, y - 9), (x + int(value * w), y), color, -1)
+
+
+def _heat_strip(img: np.ndarray, x: int, y: int, w: int, weights: np.ndarray) -> None:
+    """K attention weights as a strip of cells, blue (0) -> orange (>= twice uniform, 2/K).
+
+    Uniform attention (1/K each) is drawn mid-way, so a flat strip reads as "not attending".
+    """
+    weights = np.asarray(weights, dtype=np.float64).reshape(-1)
+    k = max(len(weights), 1)
+    cell = max(w / k, 1.0)
+    for i, value in enumerate(weights):
+        level = int(255 * np.clip(value * k / 2.0, 0.0, 1.0))
+        x0, x1 = x + int(i * cell), x + int((i + 1) * cell) - 1
+        cv2.rectangle(img, (x0, y - 10), (max(x0, x1), y), (level, level // 2, 255 - level), -1)
+
+
+def _affordance_panel(panel: np.ndarray, info: FrameInfo, y: int) -> int:
+    for text, x in (("affordance", 6), ("pred", 180), ("true", 235)):
+        _text(panel, text, x, y, _CYAN)
+    y += _ROW
+    for i, name in enumerate(AFFORDANCES):
+        _text(panel, name, 6, y)
+        if info.affordances is not None:
+            _text(panel, f"{info.affordances[i]:6.1f}", 175, y, _ORANGE)
+        if info.true_affordances is not None:
+            valid = info.affordance_mask is None or bool(info.affordance_mask[i])
+            _text(panel, f"{info.true_affordances[i]:6.1f}" if valid else "   -", 230, y, _GREEN)
+        y += _ROW
+    return y
+
+
+def _primitive_panel(panel: np.ndarray, info: FrameInfo, y: int) -> int:
+    _text(panel, "primitive (p)", 6, y, _CYAN)
+    y += _ROW
+    for i, name in enumerate(PRIMITIVES):
+        p = 0.0 if info.primitive_probs is None else float(info.primitive_probs[i])
+        _text(panel, name, 6, y, _WHITE if p >= 0.5 else _GREY)
+        _text(panel, f"{p:4.2f}", 95, y, _WHITE if p >= 0.5 else _GREY)
+        _hbar(panel, 130, y, 150, p, _GREEN)
+        y += _ROW
+    return y
+
+
+def _bottom_panel(width: int, info: FrameInfo) -> np.ndarray:
+    rows = 2 + len(CONTROLS) + len(ATTENTION_KEYS)
+    bar = (width - 230) // 2
+    panel = np.full((rows * _ROW + 8, width, 3), 25, np.uint8)
+    y = _ROW
+    _text(panel, f"command: {COMMANDS[info.command]:<9} speed: {info.speed:5.1f} m/s", 6, y, _CYAN)
+    y += _ROW
+    _text(panel, "control   predicted (orange) / expert (green)", 6, y, _GREY)
+    y += _ROW
+    for i, name in enumerate(CONTROLS):
+        signed = name == "steer"
+        _text(panel, name, 6, y)
+        _text(panel, f"{info.controls[i]:+5.2f}", 60, y, _ORANGE)
+        _hbar(panel, 110, y, bar, info.controls[i], _ORANGE, signed)
+        if info.expert_controls is not None:
+            _text(panel, f"{info.expert_controls[i]:+5.2f}", 120 + bar, y, _GREEN)
+            _hbar(panel, 170 + bar, y, bar, info.expert_controls[i], _GREEN, signed)
+        y += _ROW
+    for key in ATTENTION_KEYS:
+        stage = "1" if key in ("speed", "command") else "2"
+        _text(panel, f"attn{stage} {key}", 6, y)
+        if key in info.attention:
+            _heat_strip(panel, 120, y, width - 130, info.attention[key])
+        else:
+            _text(panel, "(no attention in this fusion)", 120, y, _GREY)
+        y += _ROW
+    return panel
+
+
+def render_frame(info: FrameInfo, scale: float | None = None) -> np.ndarray:
+    """One overlay frame, (H', W', 3) uint8 RGB: camera (scaled to >= 480 px wide) + labels + controls."""
+    rgb = np.ascontiguousarray(info.rgb[..., :3], dtype=np.uint8)
+    scale = scale or max(2.0, 480.0 / rgb.shape[1])  # small training cameras still read at 480 px
+    cam = cv2.resize(
+        rgb, (int(rgb.shape[1] * scale), int(rgb.shape[0] * scale)), interpolation=cv2.INTER_NEAREST
+    )
+    side_h = (len(AFFORDANCES) + len(PRIMITIVES) + 3) * _ROW
+    side = np.full((max(cam.shape[0], side_h), 300, 3), 25, np.uint8)
+    y = _affordance_panel(side, info, _ROW)
+    _primitive_panel(side, info, y + 4)
+    top = np.full((side.shape[0], cam.shape[1] + side.shape[1], 3), 25, np.uint8)
+    top[: cam.shape[0], : cam.shape[1]] = cam
+    top[:, cam.shape[1] :] = side
+    return np.concatenate([top, _bottom_panel(top.shape[1], info)], axis=0)
+
+
+def write_clip(frames: Sequence[np.ndarray], path: str | Path, fps: float = 6.0) -> Path:
+    """Writes RGB frames as a GIF (imageio) or MP4 (OpenCV's encoder, no ffmpeg needed), by suffix.
+
+    Raises:
+        ValueError: for no frames or a suffix other than ``.gif`` / ``.mp4``.
+    """
+    path = Path(path)
+    if not frames:
+        raise ValueError(f"no frames to write to {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".gif":
+        import imageio.v3 as iio
+
+        iio.imwrite(path, np.stack(frames), duration=1000.0 / fps, loop=0)
+    elif path.suffix == ".mp4":
+        h, w = frames[0].shape[:2]
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+        for frame in frames:
+            writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+        writer.release()
+    else:
+        raise ValueError(f"clip {path} must end in .gif or .mp4")
+    return path
+
+
+class AttentionClipCallback(pl.Callback):
+    """Saves (and logs to wandb) a short overlay clip of the validation sequence at validation time.
+
+    The validation loader is not shuffled and holds contiguous held-out sequences, so its first
+    ``frames`` windows are consecutive frames: the clip shows the network's affordances, primitives,
+    controls and attention on a real stretch of driving, next to the expert's labels.
+
+    Args:
+        frames: windows per clip (the first ones of the validation loader).
+        every_n_epochs: write a clip every this many validation epochs.
+        fps: clip frame rate, Hz (the dataset's recording rate reads in real time).
+        dirpath: where clips go; default ``<trainer.log_dir or default_root_dir>/attention_clips``.
+        suffix: ``.gif`` or ``.mp4``.
+    """
+
+    def __init__(
+        self,
+        frames: int = 24,
+        every_n_epochs: int = 1,
+        fps: float = 6.0,
+        dirpath: str | None = None,
+        suffix: str = ".gif",
+    ) -> None:
+        if frames < 1 or every_n_epochs < 1 or suffix not in (".gif", ".mp4"):
+            raise ValueError(
+                f"AttentionClipCallback needs frames >= 1, every_n_epochs >= 1 and suffix .gif/.mp4, "
+                f"got frames={frames}, every_n_epochs={every_n_epochs}, suffix={suffix!r}"
+            )
+        self.frames, self.every_n_epochs, self.fps = frames, every_n_epochs, fps
+        self.dirpath, self.suffix = dirpath, suffix
+        self._rendered: list[np.ndarray] = []
+        self.last_clip: Path | None = None
+
+    def _active(self, trainer: pl.Trainer) -> bool:
+        return (
+            trainer.is_global_zero
+            and not trainer.sanity_checking
+            and trainer.current_epoch % self.every_n_epochs == 0
+            and len(self._rendered) < self.frames
+        )
+
+    def on_validation_epoch_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        self._rendered = []
+
+    @torch.no_grad()
+    def on_validation_batch_end(
+        self,
+        trainer: pl.Trainer,
+        pl_module: pl.LightningModule,
+        outputs: Any,
+        batch: Mapping[str, torch.Tensor],
+        batch_idx: int,
+        dataloader_idx: int = 0,
+    ) -> None:
+        """Renders the batch's first windows until the clip has ``frames`` frames."""
+        if not self._active(trainer):
+            return
+        n = min(self.frames - len(self._rendered), batch["frames"].shape[0])
+        output = pl_module(batch["frames"][:n], batch["speed"][:n], batch["command"][:n])
+        current = (batch["frames"][:n, -1].permute(0, 2, 3, 1).float().clamp(0, 1) * 255).byte().cpu().numpy()
+        for i in range(n):
+            info = frame_info_from_output(
+                current[i],
+                int(batch["command"][i]),
+                float(batch["speed"][i]),
+                output,
+                index=i,
+                expert_controls=batch["controls"][i].float().cpu().numpy(),
+                true_affordances=batch["affordances"][i].float().cpu().numpy(),
+                affordance_mask=batch["affordance_mask"][i].cpu().numpy(),
+            )
+            self._rendered.append(render_frame(info))
+
+    def on_validation_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        """Writes the clip and hands it to every wandb logger."""
+        if not self._rendered or trainer.sanity_checking or not trainer.is_global_zero:
+            return
+        root = Path(self.dirpath or trainer.log_dir or trainer.default_root_dir)
+        folder = root if self.dirpath else root / "attention_clips"
+        name = f"epoch{trainer.current_epoch:03d}_step{trainer.global_step:06d}{self.suffix}"
+        self.last_clip = write_clip(self._rendered, folder / name, self.fps)
+        self._rendered = []
+        for logger in trainer.loggers:
+            if isinstance(logger, WandbLogger):
+                logger.log_video("val/attention_clip", [str(self.last_clip)], step=trainer.global_step)

@@ -1,0 +1,9 @@
+"""The MT-LfD network and its registered parts (encoders, fusion blocks, heads). Never imports highway-env.
+
+Importing this package registers the built-in encoders, fusion blocks and heads.
+"""
+
+from mtlfd.models import encoders, fusion, heads
+from mtlfd.models.mtlfd import MTLfDNet, build_network
+
+__all__ = ["MTLfDNet", "build_network", "encoders", "fusion", "heads"]

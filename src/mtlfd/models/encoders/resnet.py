@@ -1,0 +1,95 @@
+"""torchvision ResNets whose stem takes ``in_channels`` (3 per stacked frame) instead of RGB.
+
+The paper (sec. 3.3) extracts features from the stack of 5 history frames + the current frame with a
+ResNet-50. Pretrained weights are only ever read from a local file (never downloaded): the RGB stem
+kernel is *inflated* across frames, i.e. repeated once per frame and divided by the number of frames,
+so a static scene produces the same stem activations as the single-frame network did.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+import torchvision
+from torch import nn
+
+from mtlfd.registries import ENCODERS
+
+_ARCHS = {18: torchvision.models.resnet18, 34: torchvision.models.resnet34, 50: torchvision.models.resnet50}
+
+
+def inflate_stem(weight: torch.Tensor, in_channels: int) -> torch.Tensor:
+    """Repeats an RGB stem kernel (out, 3, k, k) across ``in_channels // 3`` frames, scaled by 1/frames.
+
+    Raises:
+        ValueError: if ``in_channels`` is not a multiple of the kernel's channel count.
+    """
+    rgb = weight.shape[1]
+    if in_channels % rgb:
+        raise ValueError(f"cannot inflate a {rgb}-channel stem to {in_channels} channels (not a multiple)")
+    frames = in_channels // rgb
+    return weight.repeat(1, frames, 1, 1) / frames
+
+
+class ResNetEncoder(nn.Module):
+    """A torchvision ResNet trunk (no classifier) over stacked frames.
+
+    Args:
+        depth: 18, 34 or 50.
+        in_channels: input channels, 3 per stacked RGB frame (18 for the paper's 6 frames).
+        weights_path: optional local torchvision ``state_dict`` (``.pth``) of the same depth; a 3-channel
+            stem is inflated across frames, an ``in_channels`` stem is loaded as is.
+    """
+
+    def __init__(self, depth: int, in_channels: int, weights_path: str | None = None) -> None:
+        super().__init__()
+        if depth not in _ARCHS:
+            raise ValueError(f"resnet depth must be one of {sorted(_ARCHS)}, got {depth}")
+        net = _ARCHS[depth](weights=None)
+        net.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
+        self.out_dim: int = net.fc.in_features
+        net.fc = nn.Identity()
+        self.in_channels = in_channels
+        self.net = net
+        if weights_path:
+            self.load_torchvision_weights(weights_path)
+
+    def load_torchvision_weights(self, path: str | Path) -> None:
+        """Loads a local torchvision ResNet ``state_dict`` (classifier dropped, stem inflated).
+
+        Raises:
+            FileNotFoundError: when ``path`` does not exist (nothing is downloaded).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"encoder weights_path {path} does not exist (weights are never downloaded)"
+            )
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        state = {k: v for k, v in state.items() if not k.startswith("fc.")}
+        if state["conv1.weight"].shape[1] != self.in_channels:
+            state["conv1.weight"] = inflate_stem(state["conv1.weight"], self.in_channels)
+        self.net.load_state_dict(state, strict=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, in_channels, H, W) -> (B, out_dim) globally pooled features."""
+        return self.net(x)
+
+
+@ENCODERS.register("resnet18")
+def resnet18(in_channels: int, weights_path: str | None = None) -> ResNetEncoder:
+    """ResNet-18 trunk, ``out_dim`` 512."""
+    return ResNetEncoder(18, in_channels, weights_path)
+
+
+@ENCODERS.register("resnet34")
+def resnet34(in_channels: int, weights_path: str | None = None) -> ResNetEncoder:
+    """ResNet-34 trunk, ``out_dim`` 512."""
+    return ResNetEncoder(34, in_channels, weights_path)
+
+
+@ENCODERS.register("resnet50")
+def resnet50(in_channels: int, weights_path: str | None = None) -> ResNetEncoder:
+    """ResNet-50 trunk (the paper's encoder), ``out_dim`` 2048."""
+    return ResNetEncoder(50, in_channels, weights_path)

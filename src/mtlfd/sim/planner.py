@@ -1,0 +1,75 @@
+"""Route planning over the lane graph and the high-level command at each step.
+
+A route visits ``n_goals`` random road lanes in turn; each leg is a length-weighted Dijkstra path
+(:meth:`Town.shortest_path`), and the episode's goal is the middle of the last lane. The command is
+``left`` / ``right`` / ``straight`` from ``command_distance_m`` before a junction until the ego leaves
+it, ``follow`` otherwise (paper: the command is the route's next manoeuvre).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mtlfd.sim.town import FOLLOW, Town
+
+
+@dataclass
+class Route:
+    """A planned route as a lane sequence with cumulative arc lengths.
+
+    Attributes:
+        lanes: (R,) lane ids in driving order.
+        start_s: (R,) metres of route before each lane starts.
+        goal_s: metres of route at the final goal.
+        town: the town it runs through.
+    """
+
+    lanes: np.ndarray
+    start_s: np.ndarray
+    goal_s: float
+    town: Town
+
+    @property
+    def length_m(self) -> float:
+        """Metres from the route start to the goal."""
+        return self.goal_s
+
+    def locate(self, route_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Route arc length(s) -> (index into ``lanes``, metres along that lane)."""
+        idx = np.clip(np.searchsorted(self.start_s, route_s, side="right") - 1, 0, len(self.lanes) - 1)
+        return idx, np.asarray(route_s) - self.start_s[idx]
+
+    def pose(self, route_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centreline position (..., 2) and heading (...) at route arc length(s) (metres)."""
+        idx, s = self.locate(np.asarray(route_s, dtype=np.float64))
+        return self.town.polyline.pose(self.lanes[idx], s)
+
+    def command(self, index: int, s: float, command_distance_m: float) -> int:
+        """The command (index into ``names.COMMANDS``) for an ego ``s`` metres into route lane ``index``."""
+        town = self.town
+        lane = self.lanes[index]
+        if town.is_connector[lane]:
+            return int(town.turn[lane])
+        if index + 1 < len(self.lanes) and town.length[lane] - s < command_distance_m:
+            return int(town.turn[self.lanes[index + 1]])
+        return FOLLOW
+
+
+def plan_route(town: Town, start_lane: int, start_s: float, rng: np.random.Generator, n_goals: int) -> Route:
+    """Chains shortest paths from ``start_lane`` through ``n_goals`` random road lanes.
+
+    The route's arc length 0 is at ``start_s`` on the first lane's start (``start_s[0] = -start_s``
+    so that route arc length = metres driven from the start).
+    """
+    roads = town.road_lane_ids
+    lanes = [start_lane]
+    for _ in range(n_goals):
+        goal = int(rng.choice(roads[roads != lanes[-1]]))
+        lanes += town.shortest_path(lanes[-1], goal)[1:]
+    lanes_arr = np.array(lanes)
+    lengths = town.length[lanes_arr]
+    start = np.concatenate([[0.0], np.cumsum(lengths[:-1])]) - start_s
+    goal_s = float(start[-1] + 0.5 * lengths[-1])
+    return Route(lanes_arr, start, goal_s, town)

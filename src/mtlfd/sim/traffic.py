@@ -1,0 +1,331 @@
+"""Fast NPC traffic: vehicles as numpy arrays driving lane centrelines with a vectorised IDM.
+
+Stock highway-env scans every vehicle for every vehicle and applies intersection rules pairwise, which
+costs ~0.3 s per step at 120 vehicles. Here each vehicle is a row ``(lane, s, speed, ...)``; one
+``lexsort`` per step orders the vehicles along every lane, which gives each vehicle its leader (in its
+lane, or the first vehicle of the next one or two lanes) in O(N log N). Junctions use a reservation
+rule rather than pairwise negotiation:
+
+* only the vehicle nearest the end of a lane (its *head*) may ask to enter the junction, once it is
+  within its comfortable braking distance + 10 m of the stop line;
+* it is admitted when its light is green (or yellow and it cannot stop comfortably), no connector
+  that crosses or merges with its own is occupied or reserved, its exit lane has room (no blocking the
+  box), and no approaching head on green with a higher-priority conflicting movement is waiting
+  (priorities form a strict order, so two heads never yield to each other); a left turner that has
+  waited at the line may clear the junction on yellow or in the all-red after it, as drivers do;
+* a head that has waited more than ``deadlock_s`` ignores priorities (still never a conflict).
+
+Row 0 is the ego: the world writes its lane position and speed, and it takes part in occupancy,
+leader look-up and admission exactly like an NPC, but it is not integrated here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mtlfd.sim.state import GREEN, RED, YELLOW
+from mtlfd.sim.town import Town
+
+#: A gap this large (metres) means "nothing ahead".
+FAR_M = 1.0e3
+
+#: Car colours (RGB) NPCs are painted with.
+PALETTE = np.array(
+    [[200, 30, 30], [30, 60, 200], [230, 230, 230], [40, 40, 40], [120, 120, 130], [220, 180, 30],
+     [30, 140, 60], [150, 60, 160], [240, 120, 20], [90, 170, 210]],
+    dtype=np.uint8,
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TrafficParams:
+    """IDM and junction parameters (SI units).
+
+    Attributes:
+        a_max: m/s^2 maximum acceleration; b_comf: m/s^2 comfortable braking; b_hard: m/s^2 emergency.
+        headway_s: desired time gap; min_gap_m: standstill gap (bumper to bumper).
+        speed_factor: (lo, hi) of each NPC's desired speed as a fraction of the limit.
+        sudden_stop_rate: per-second probability that a moving NPC brakes to a halt ("temporal noise").
+        sudden_stop_s: (lo, hi) seconds it then stays stopped, drawn uniformly.
+        deadlock_s: seconds a waiting head yields to priority before it ignores it.
+    """
+
+    a_max: float = 2.0
+    b_comf: float = 3.0
+    b_hard: float = 8.0
+    headway_s: float = 1.2
+    min_gap_m: float = 2.0
+    speed_factor: tuple[float, float] = (0.8, 1.0)
+    sudden_stop_rate: float = 0.005
+    sudden_stop_s: tuple[float, float] = (2.0, 6.0)
+    deadlock_s: float = 8.0
+
+
+class Traffic:
+    """NPC vehicles (rows 1..N) plus the ego's lane state (row 0).
+
+    Args:
+        town: the town they drive in.
+        n_npcs: number of NPC vehicles.
+        params: IDM / junction parameters.
+        rng: the episode's random generator (spawn, models, turns, sudden stops).
+        ego_lane, ego_s: where the ego starts (NPCs are not spawned within 25 m of it).
+
+    Raises:
+        ValueError: if the town has no room for ``n_npcs`` vehicles.
+    """
+
+    def __init__(
+        self,
+        town: Town,
+        n_npcs: int,
+        params: TrafficParams,
+        rng: np.random.Generator,
+        ego_lane: int,
+        ego_s: float,
+    ) -> None:
+        self.town, self.p, self.rng = town, params, rng
+        m = n_npcs + 1
+        self.lane = np.zeros(m, np.int64)
+        self.s = np.zeros(m)
+        self.v = np.zeros(m)
+        self.length = rng.uniform(4.0, 5.2, m)
+        self.width = rng.uniform(1.7, 2.0, m)
+        self.height = rng.uniform(1.4, 1.9, m)
+        self.color = PALETTE[rng.integers(0, len(PALETTE), m)]
+        self.speed_factor = rng.uniform(*params.speed_factor, m)
+        self.admitted = np.zeros(m, bool)
+        self.wait = np.zeros(m)
+        self.stopped_for = np.zeros(m)  # seconds continuously below 0.1 m/s (stats, stuck detection)
+        self.stop_timer = np.zeros(m)
+        self.gap = np.full(
+            m, FAR_M
+        )  # metres bumper to bumper to whatever is ahead (leader, stop line, pedestrian)
+        self.lead_v = np.zeros(m)
+        self.leader = np.full(m, -1)
+        self._succ, self._n_succ = _successor_table(town)
+        self.lane[0], self.s[0] = ego_lane, ego_s
+        self._spawn(n_npcs)
+        self.next_lane = self._choose_next(self.lane)
+        self.ego_on_route = True  # False while the ego drives in the opposite lane (it asks for no admission)
+
+    @property
+    def n(self) -> int:
+        """Number of NPCs (rows 1..n)."""
+        return len(self.lane) - 1
+
+    def _spawn(self, n: int) -> None:
+        """Drops NPCs on road lanes (uniform by length), >= 12 m apart and >= 25 m from the ego."""
+        town = self.town
+        roads = town.road_lane_ids
+        usable = np.maximum(town.length[roads] - 20.0, 0.0)
+        capacity = int((usable // 12.0).sum())
+        if n > capacity // 2:
+            raise ValueError(
+                f"the town has room for about {capacity // 2} NPC vehicles, {n} requested; "
+                "use a larger town or fewer vehicles"
+            )
+        placed: dict[int, list[float]] = {}
+        k = 1
+        while k <= n:
+            lane = int(roads[self.rng.choice(len(roads), p=usable / usable.sum())])
+            s = float(self.rng.uniform(5.0, town.length[lane] - 15.0))
+            too_close = any(abs(s - o) < 12.0 for o in placed.get(lane, []))
+            if too_close or (lane == self.lane[0] and abs(s - self.s[0]) < 25.0):
+                continue
+            placed.setdefault(lane, []).append(s)
+            self.lane[k], self.s[k] = lane, s
+            self.v[k] = self.speed_factor[k] * town.speed_limit[lane] * self.rng.uniform(0.5, 1.0)
+            k += 1
+
+    def _choose_next(self, lanes: np.ndarray) -> np.ndarray:
+        """A uniformly random successor of each lane (connectors have exactly one)."""
+        pick = np.floor(self.rng.random(len(lanes)) * self._n_succ[lanes]).astype(np.int64)
+        return self._succ[lanes, pick]
+
+    def desired_speed(self) -> np.ndarray:
+        """(N+1,) m/s: limit x each NPC's factor, lowered to take turning connectors at their limit."""
+        town = self.town
+        v0 = self.speed_factor * town.speed_limit[self.lane]
+        to_end = np.maximum(town.length[self.lane] - self.s, 0.0)
+        v_turn = town.speed_limit[self.next_lane]
+        return np.minimum(v0, np.sqrt(v_turn**2 + 2.0 * self.p.b_comf * to_end))
+
+    def update_leaders(self, stop_gap: np.ndarray) -> None:
+        """Fills ``gap``, ``lead_v`` and ``leader`` (metres, m/s, row) for every vehicle.
+
+        Args:
+            stop_gap: (N+1,) metres to any extra stopped obstacle (pedestrian ahead), FAR_M if none.
+        """
+        town, lane, s = self.town, self.lane, self.s
+        order = np.lexsort((s, lane))
+        ls = lane[order]
+        same_next = np.r_[ls[1:] == ls[:-1], False]
+        leader = np.full(len(s), -1)
+        leader[order[:-1][same_next[:-1]]] = order[1:][same_next[:-1]]
+        first = np.r_[True, ls[1:] != ls[:-1]]
+        first_id = np.full(town.n_lanes, -1)
+        first_id[ls[first]] = order[first]
+        # The last vehicle of a lane looks into the next lane, then the one after (connectors are short).
+        tail = leader < 0
+        n1 = self.next_lane
+        ahead = np.where(tail, first_id[n1], -1)
+        base = town.length[lane] - s
+        n2 = self._succ[n1, 0]
+        second = tail & (ahead < 0) & town.is_connector[n1]
+        ahead = np.where(second, first_id[n2], ahead)
+        base = base + np.where(second, town.length[n1], 0.0)
+        leader = np.where(tail, ahead, leader)
+        has = leader >= 0
+        lead_s = np.where(has, s[np.maximum(leader, 0)], 0.0)
+        gap = np.where(tail, base + lead_s, lead_s - s) - 0.5 * (
+            self.length + self.length[np.maximum(leader, 0)]
+        )
+        gap = np.where(has, gap, FAR_M)
+        lead_v = np.where(has, self.v[np.maximum(leader, 0)], 0.0)
+        # Stop line: a vehicle not admitted stops 1 m before the end of a road lane.
+        line = np.where(
+            ~town.is_connector[lane] & ~self.admitted, town.length[lane] - s - 1.0 - 0.5 * self.length, FAR_M
+        )
+        for obstacle in (line, stop_gap):
+            closer = obstacle < gap
+            gap = np.where(closer, obstacle, gap)
+            lead_v = np.where(closer, 0.0, lead_v)
+            leader = np.where(closer, -1, leader)
+        self.gap, self.lead_v, self.leader = gap, lead_v, leader
+        self._first_id = first_id
+
+    def idm(self) -> np.ndarray:
+        """(N+1,) m/s^2 IDM acceleration from the current gaps, with sudden stops braking hard."""
+        p = self.p
+        v0 = np.maximum(self.desired_speed(), 0.1)
+        dv = self.v - self.lead_v
+        s_star = p.min_gap_m + np.maximum(
+            0.0, self.v * p.headway_s + self.v * dv / (2.0 * np.sqrt(p.a_max * p.b_comf))
+        )
+        gap = np.maximum(self.gap, 0.1)
+        acc = p.a_max * (1.0 - (self.v / v0) ** 4 - (s_star / gap) ** 2)
+        acc = np.where(self.stop_timer > 0, -p.b_hard, acc)
+        return np.clip(acc, -p.b_hard, p.a_max)
+
+    def admit(self, lights: np.ndarray, clearing: np.ndarray, dt: float) -> None:
+        """Grants junction entry to lane heads that may go (see the module docstring).
+
+        Args:
+            lights: (L,) signal state per lane (connectors: their movement's).
+            clearing: (L,) True in the all-red clearance.
+            dt: seconds since the last call (waiting time).
+        """
+        town, p = self.town, self.p
+        lane, s, v = self.lane, self.s, self.v
+        on_road = ~town.is_connector[lane]
+        to_end = town.length[lane] - s
+        heads = on_road & (self.leader_in_lane() < 0) & ~self.admitted
+        heads[0] &= self.ego_on_route
+        near = heads & (to_end < v**2 / (2.0 * p.b_comf) + 10.0)
+        self.wait = np.where(near & (v < 0.5), self.wait + dt, np.where(near, self.wait, 0.0))
+        waited = self.wait >= 1.0
+        signal = lights[self.next_lane]  # the movement's own signal
+        near &= (signal != RED) | (
+            clearing[self.next_lane] & waited
+        )  # others at a red neither go nor hold anyone up
+        ids = np.flatnonzero(near)
+        if len(ids) == 0:
+            return
+        occupied = np.bincount(lane, minlength=town.n_lanes) > 0
+        occupied[self.next_lane[self.admitted & on_road]] = True
+        wanted = self.next_lane[ids]
+        green = ids[signal[ids] == GREEN]  # the heads that may go now, whom others yield to
+        for k in ids[np.argsort(-town.priority[wanted], kind="stable")]:
+            conn = self.next_lane[k]
+            if signal[k] == YELLOW and to_end[k] > v[k] ** 2 / (2.0 * p.b_comf) and not waited[k]:
+                continue  # stop for the yellow -- unless it cannot, or it has been waiting at the line
+            if (town.conflicts[conn] & occupied).any():
+                continue
+            exit_lane = self._succ[conn, 0]
+            first = self._first_id[exit_lane]
+            if first >= 0 and v[first] < 2.0 and s[first] < self.length[first] + self.length[k] + 2.0:
+                continue  # the exit is jammed: do not block the box
+            if self.wait[k] < p.deadlock_s and self._must_yield(k, conn, green):
+                continue
+            self.admitted[k] = True
+            occupied[conn] = True
+
+    def _must_yield(self, k: int, conn: int, heads: np.ndarray) -> bool:
+        """True if another head that may go at this junction has a conflicting, higher-priority movement."""
+        town = self.town
+        others = heads[heads != k]
+        theirs = self.next_lane[others]
+        same = town.junction[theirs] == town.junction[conn]
+        return bool(
+            (same & town.conflicts[conn, theirs] & (town.priority[theirs] > town.priority[conn])).any()
+        )
+
+    def leader_in_lane(self) -> np.ndarray:
+        """(N+1,) row of the vehicle ahead in the same lane, -1 for the lane's head."""
+        order = np.lexsort((self.s, self.lane))
+        ls = self.lane[order]
+        same = ls[1:] == ls[:-1]
+        out = np.full(len(ls), -1)
+        out[order[:-1][same]] = order[1:][same]
+        return out
+
+    def step(
+        self, dt: float, lights: tuple[np.ndarray, np.ndarray], stop_gap: np.ndarray, drive_ego: bool = False
+    ) -> None:
+        """Advances the NPCs by ``dt`` seconds.
+
+        Args:
+            dt: seconds.
+            lights: (signal state, all-red clearance) per lane, from ``Town.light_states``.
+            stop_gap: (N+1,) metres to a pedestrian ahead, FAR_M if none.
+            drive_ego: also drive row 0 like an NPC (traffic-only runs); otherwise the world moves it.
+        """
+        self.update_leaders(stop_gap)
+        self.admit(*lights, dt)
+        self.update_leaders(stop_gap)
+        p, npc = self.p, slice(0 if drive_ego else 1, None)
+        moving = self.v > 0.5
+        start = moving & (self.stop_timer <= 0) & (self.rng.random(len(self.v)) < p.sudden_stop_rate * dt)
+        start[0] &= drive_ego
+        self.stop_timer = np.where(start, self.rng.uniform(*p.sudden_stop_s, len(self.v)), self.stop_timer)
+        # The stop timer only runs down once the NPC has come to a halt.
+        self.stop_timer = np.where(self.v < 0.1, np.maximum(self.stop_timer - dt, 0.0), self.stop_timer)
+        acc = self.idm()
+        v_new = np.maximum(self.v + acc * dt, 0.0)
+        self.s[npc] += (0.5 * (self.v + v_new) * dt)[npc]
+        self.v[npc] = v_new[npc]
+        self.stopped_for = np.where(np.abs(self.v) < 0.1, self.stopped_for + dt, 0.0)
+        self._advance_lanes(drive_ego)
+
+    def _advance_lanes(self, drive_ego: bool) -> None:
+        """Moves NPCs past a lane end into their chosen next lane and draws the turn after it."""
+        town = self.town
+        over = np.flatnonzero(self.s > town.length[self.lane])
+        over = over[over >= (0 if drive_ego else 1)]
+        while len(over):
+            self.s[over] -= town.length[self.lane[over]]
+            self.lane[over] = self.next_lane[over]
+            self.admitted[over] = False
+            self.wait[over] = 0.0
+            self.next_lane[over] = self._choose_next(self.lane[over])
+            over = over[self.s[over] > town.length[self.lane[over]]]
+
+    def poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N+1, 2) centre positions (metres) and (N+1,) headings of all rows, from the lane polylines."""
+        return self.town.polyline.pose(self.lane, self.s)
+
+
+def _successor_table(town: Town) -> tuple[np.ndarray, np.ndarray]:
+    """(L, 3) successor ids padded with the first one, and (L,) successor counts."""
+    width = max(len(s) for s in town.successors)
+    table = np.zeros((town.n_lanes, width), np.int64)
+    count = np.zeros(town.n_lanes, np.int64)
+    for lane, succ in enumerate(town.successors):
+        if not succ:
+            raise ValueError(f"lane {lane} has no successor: the town has a dead end")
+        table[lane] = succ + [succ[0]] * (width - len(succ))
+        count[lane] = len(succ)
+    return table, count

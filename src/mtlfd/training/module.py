@@ -1,0 +1,137 @@
+"""``MTLfDModule``: the LightningModule that trains the MT-LfD network with eq. 3.
+
+It is built from plain mappings only (``model``, ``loss``, ``optim``, ``data_spec``), which are what
+``save_hyperparameters`` stores, so a checkpoint is read by ``torch.load(weights_only=True)`` and
+rebuilt by :meth:`MTLfDModule.load_from_checkpoint` without Hydra or any pickled code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import lightning.pytorch as pl
+import torch
+
+from mtlfd.models import build_network
+from mtlfd.training.losses import build_weights, mtlfd_loss
+from mtlfd.training.metrics import Figure3Metrics
+
+#: Learning-rate schedules (``optim.scheduler.type``); all step per optimizer step.
+SCHEDULES = ("none", "step", "cosine")
+
+
+def to_plain(value: Any) -> Any:
+    """Deep-copies mappings and sequences (e.g. OmegaConf nodes) into dicts, lists and scalars."""
+    if isinstance(value, Mapping):
+        return {str(k): to_plain(v) for k, v in value.items()}
+    if isinstance(value, Sequence) and not isinstance(value, str | bytes):
+        return [to_plain(v) for v in value]
+    return value
+
+
+def check_optim_config(optim: Mapping[str, Any]) -> None:
+    """Raises ValueError (one sentence) for a non-positive lr or an unknown schedule."""
+    if not float(optim.get("lr", 3e-4)) > 0:
+        raise ValueError(f"optim.lr must be > 0, got {optim.get('lr')}")
+    kind = (optim.get("scheduler") or {}).get("type", "none")
+    if kind not in SCHEDULES:
+        raise ValueError(f"unknown optim.scheduler.type '{kind}'; valid names: {', '.join(SCHEDULES)}")
+
+
+class MTLfDModule(pl.LightningModule):
+    """Trains :class:`mtlfd.models.MTLfDNet` on demonstration batches.
+
+    Args:
+        model: config of :func:`mtlfd.models.build_network` (``history``, ``encoder``, ``fusion``, ...).
+        loss: loss-weight preset, ``{"type": "full" | "none" | ..., alpha?, beta?, gamma?}``.
+        optim: ``lr`` (default 3e-4, the paper's), ``betas``, ``weight_decay``, ``scheduler``
+            (``{"type": "none" | "step" | "cosine", step_size, gamma, min_lr_ratio}``, in optimizer steps).
+        data_spec: what the data looked like (history, height, width, camera config) — kept for policies.
+    """
+
+    def __init__(
+        self,
+        model: Mapping[str, Any],
+        loss: Mapping[str, Any],
+        optim: Mapping[str, Any] | None = None,
+        data_spec: Mapping[str, Any] | None = None,
+    ) -> None:
+        super().__init__()
+        plain = {
+            "model": to_plain(model),
+            "loss": to_plain(loss),
+            "optim": to_plain(optim or {}),
+            "data_spec": to_plain(data_spec or {}),
+        }
+        check_optim_config(plain["optim"])
+        self.save_hyperparameters(plain)
+        self.weights = build_weights(plain["loss"])
+        self.net = build_network(plain["model"])
+        if plain["model"].get("channels_last"):
+            self.net = self.net.to(memory_format=torch.channels_last)
+        self.val_metrics = Figure3Metrics()
+
+    def forward(self, frames: torch.Tensor, speed: torch.Tensor, command: torch.Tensor) -> dict[str, Any]:
+        """See :meth:`mtlfd.models.MTLfDNet.forward`."""
+        return self.net(frames, speed, command)
+
+    def _step(self, batch: Mapping[str, torch.Tensor]) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+        outputs = self.net(batch["frames"], batch["speed"], batch["command"])
+        return outputs, mtlfd_loss(outputs, batch, self.weights, self.net.parameters())
+
+    def _logs_this_step(self) -> bool:
+        """Whether the Trainer writes step metrics after this step (every ``log_every_n_steps``).
+
+        Step-level values logged on other steps are discarded by Lightning anyway, and ``self.log``
+        costs ~1 ms of Python per call, so skipping them keeps the step as cheap as a hand loop.
+        """
+        trainer = self._trainer
+        if trainer is None:
+            return True
+        return (self.global_step + 1) % max(1, trainer.log_every_n_steps) == 0 or bool(trainer.fast_dev_run)
+
+    def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        """Eq. 3 on one batch; logs the total and each term under ``train/`` on logging steps."""
+        _, terms = self._step(batch)
+        if self._logs_this_step():
+            size = batch["controls"].shape[0]
+            self.log("train/loss", terms["loss"], prog_bar=True, batch_size=size)
+            self.log_dict({f"train/{k}": v for k, v in terms.items() if k != "loss"}, batch_size=size)
+        return terms["loss"]
+
+    def validation_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
+        """Accumulates the Figure 3 metrics; logs the validation loss."""
+        outputs, terms = self._step(batch)
+        self.val_metrics.update(outputs, batch)
+        self.log("val/loss", terms["loss"], batch_size=batch["controls"].shape[0], sync_dist=True)
+
+    def on_validation_epoch_end(self) -> None:
+        """Logs ``val/control_mse`` (+ per control), ``val/affordance_mae`` (+ per affordance, raw units)
+        and ``val/primitive_accuracy`` (exact match, + per label)."""
+        # compute() already reduced across ranks, so every rank holds the same values: the sync is a no-op
+        # average that keeps Lightning's DDP bookkeeping (and its warning) satisfied
+        self.log_dict({f"val/{k}": v for k, v in self.val_metrics.compute().items()}, sync_dist=True)
+        self.val_metrics.reset()
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        """Adam (lr 3e-4 by default) with the configured per-step decay."""
+        optim = self.hparams["optim"]
+        optimizer = torch.optim.Adam(
+            self.parameters(),
+            lr=float(optim.get("lr", 3e-4)),
+            betas=tuple(optim.get("betas", (0.9, 0.999))),
+            weight_decay=float(optim.get("weight_decay", 0.0)),
+        )
+        sched = optim.get("scheduler") or {"type": "none"}
+        if sched["type"] == "none":
+            return {"optimizer": optimizer}
+        if sched["type"] == "step":
+            scheduler = torch.optim.lr_scheduler.StepLR(
+                optimizer, step_size=int(sched.get("step_size", 10_000)), gamma=float(sched.get("gamma", 0.5))
+            )
+        else:
+            total = max(1, int(self.trainer.estimated_stepping_batches))
+            floor = float(sched.get("min_lr_ratio", 0.01)) * float(optim.get("lr", 3e-4))
+            scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total, eta_min=floor)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -1,0 +1,110 @@
+"""Closed-loop metrics and their aggregation: known step sequences give known scores."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mtlfd.eval.metrics import PENALTIES, EpisodeMetrics, StepFacts, aggregate, mean_ci95, t_quantile_975
+
+
+def _drive(steps: list[StepFacts]) -> dict[str, float]:
+    metrics = EpisodeMetrics()
+    for facts in steps:
+        metrics.add(facts)
+    return metrics.scores()
+
+
+def test_clean_goal_is_success_with_full_score() -> None:
+    steps = [StepFacts(dt=0.5, speed=10.0, distance=5.0, route_completion=i / 10) for i in range(10)]
+    steps.append(StepFacts(dt=0.5, speed=10.0, distance=5.0, route_completion=1.0, goal_reached=True))
+    scores = _drive(steps)
+    assert scores["success"] == 1.0
+    assert scores["driving_score"] == pytest.approx(1.0)
+    assert scores["distance_m"] == pytest.approx(55.0)
+    assert scores["avg_speed_ms"] == pytest.approx(10.0)
+    assert scores["infractions_per_km"] == 0.0
+
+
+def test_collision_fails_and_is_penalised() -> None:
+    steps = [StepFacts(dt=1.0, speed=5.0, distance=5.0, route_completion=0.4)]
+    steps.append(StepFacts(dt=1.0, speed=0.0, distance=1.0, route_completion=0.5, collision="pedestrian"))
+    scores = _drive(steps)
+    assert scores["success"] == 0.0
+    assert scores["collision_pedestrian"] == 1.0
+    assert scores["driving_score"] == pytest.approx(0.5 * PENALTIES["collision_pedestrian"])
+    assert scores["infractions_per_km"] == pytest.approx(1 / 0.006)
+
+
+def test_goal_after_a_collision_is_not_success() -> None:
+    steps = [
+        StepFacts(dt=1.0, speed=5.0, distance=5.0, collision="static", route_completion=0.5),
+        StepFacts(dt=1.0, speed=5.0, distance=5.0, route_completion=1.0, goal_reached=True),
+    ]
+    scores = _drive(steps)
+    assert scores["success"] == 0.0
+    assert scores["driving_score"] == pytest.approx(PENALTIES["collision_static"])
+
+
+def test_lane_time_is_time_weighted_and_entries_are_rising_edges() -> None:
+    # 4 s in the opposite lane (one overtake), then 4 s back in lane; 2 separate sidewalk touches
+    opposite = [1.0] * 4 + [0.0] * 4
+    sidewalk = [0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    steps = [
+        StepFacts(dt=1.0, speed=8.0, distance=8.0, opposite_lane_fraction=o, sidewalk_fraction=s)
+        for o, s in zip(opposite, sidewalk, strict=True)
+    ]
+    scores = _drive(steps)
+    assert scores["opposite_lane_time_frac"] == pytest.approx(0.5)
+    assert scores["sidewalk_time_frac"] == pytest.approx(0.25)
+    assert scores["opposite_lane_entry"] == 1.0
+    assert scores["sidewalk_entry"] == 2.0
+    assert scores["driving_score"] == pytest.approx(0.0)  # no route progress reported
+    assert scores["infraction_penalty"] == pytest.approx(PENALTIES["sidewalk_entry"] ** 2)
+
+
+def test_bad_steps_raise() -> None:
+    with pytest.raises(ValueError, match="positive time"):
+        EpisodeMetrics().add(StepFacts(dt=0.0, speed=0.0, distance=0.0))
+    with pytest.raises(ValueError, match="unknown collision kind"):
+        EpisodeMetrics().add(StepFacts(dt=0.1, speed=0.0, distance=0.0, collision="tree"))
+
+
+def test_ci_matches_student_t() -> None:
+    mean, half = mean_ci95([1.0, 2.0, 3.0])
+    assert mean == pytest.approx(2.0)
+    assert half == pytest.approx(4.303 * 1.0 / math.sqrt(3))
+    assert math.isnan(mean_ci95([0.7])[1])
+    assert t_quantile_975(1000) == 1.96
+    with pytest.raises(ValueError, match="empty"):
+        mean_ci95([])
+
+
+def test_aggregate_averages_within_seed_then_over_seeds() -> None:
+    def row(seed: int, task: str, success: float) -> dict[str, object]:
+        metrics = EpisodeMetrics()
+        metrics.add(
+            StepFacts(dt=1.0, speed=1.0, distance=1.0, route_completion=success, goal_reached=bool(success))
+        )
+        return {"seed": seed, "task": task, "traffic": "empty", "town": "train", **metrics.scores()}
+
+    rows = [
+        row(0, "straight", 1.0),
+        row(0, "straight", 0.0),
+        row(1, "straight", 1.0),
+        row(2, "straight", 1.0),
+    ]
+    rows += [row(s, "one_turn", 0.0) for s in range(3)]
+    table = aggregate(rows)
+    straight = next(r for r in table if r["task"] == "straight")
+    assert straight["n_seeds"] == 3 and straight["n_episodes"] == 4
+    per_seed = [0.5, 1.0, 1.0]
+    assert straight["success"]["mean"] == pytest.approx(np.mean(per_seed))
+    assert straight["success"]["ci95"] == pytest.approx(mean_ci95(per_seed)[1])
+    overall = table[-1]
+    assert overall["task"] == "all" and overall["n_episodes"] == 7
+    assert overall["success"]["mean"] == pytest.approx(np.mean([1 / 3, 0.5, 0.5]))
+    with pytest.raises(ValueError, match="no episodes"):
+        aggregate([])

@@ -1,0 +1,81 @@
+"""The rule-based expert on constructed scenes (overtaking) and, slow, on full episodes."""
+
+from __future__ import annotations
+
+import pytest
+
+from mtlfd.plugins import load_builtins
+from mtlfd.registries import EXPERTS
+from mtlfd.sim.config import SimConfig
+from mtlfd.sim.dynamics import EgoState
+from mtlfd.sim.rollout import demonstrate
+from mtlfd.sim.town import build_grid_town
+from mtlfd.sim.world import World
+
+load_builtins("sim")  # register at import: the conftest restores registries after every test
+LONG = {"town": {"type": "grid", "seed": 0, "nx": 3, "ny": 2, "block_length": 160.0}, "render": False}
+
+
+def test_every_lane_reaches_every_other_for_many_seeds():
+    for seed in range(6):
+        town = build_grid_town(seed=seed, nx=3, ny=2, block_length=80.0, remove_fraction=0.3)
+        for start in (0, town.n_lanes // 2):
+            seen, stack = {start}, [start]
+            while stack:
+                for nxt in town.successors[stack.pop()]:
+                    if nxt not in seen:
+                        seen.add(nxt)
+                        stack.append(nxt)
+            assert len(seen) == town.n_lanes
+
+
+def test_expert_overtakes_a_stopped_car_through_the_opposite_lane():
+    world = World(SimConfig.from_mapping({**LONG, "n_vehicles": 1, "n_pedestrians": 0}), seed=0)
+    lane = int(world.route.lanes[0])
+    ln = world.town.lanes[lane]
+    x, y = ln.position(10.0, 0.0)
+    world.ego = EgoState(float(x), float(y), float(ln.heading_at(10.0)), 3.0)
+    t = world.traffic
+    t.lane[1], t.s[1], t.v[1], t.stop_timer[1] = lane, 35.0, 0.0, 1e9  # broken down for good
+    world.route_index = 0
+    world.refresh()
+    expert = EXPERTS.build({"type": "rule_based"})
+    lateral = []
+    for _ in range(30 * 6):
+        controls = expert(world)
+        assert -1 <= controls[0] <= 1 and 0 <= controls[1] <= 1 and 0 <= controls[2] <= 1
+        for _ in range(2):
+            events = world.step(controls, 1 / 12)
+            assert not events.collision and not events.offroad
+        lateral.append(world.lateral)
+        if world.route_index > 0 or world.lane_s > 60.0:
+            break
+    assert expert.overtakes == 1
+    assert min(lateral) < -2.0  # it used the opposite lane
+    assert world.route_index > 0 or world.lane_s > 35.0 + 8.0  # and got past
+
+
+def test_expert_waits_behind_a_stopped_car_when_overtaking_is_off():
+    world = World(SimConfig.from_mapping({**LONG, "n_vehicles": 1, "n_pedestrians": 0}), seed=0)
+    lane = int(world.route.lanes[0])
+    ln = world.town.lanes[lane]
+    x, y = ln.position(10.0, 0.0)
+    world.ego = EgoState(float(x), float(y), float(ln.heading_at(10.0)), 3.0)
+    t = world.traffic
+    t.lane[1], t.s[1], t.v[1], t.stop_timer[1] = lane, 35.0, 0.0, 1e9
+    world.route_index = 0
+    world.refresh()
+    expert = EXPERTS.build({"type": "rule_based", "overtake": False})
+    for _ in range(6 * 15):
+        controls = expert(world)
+        for _ in range(2):
+            assert not world.step(controls, 1 / 12).collision
+    assert world.ego.speed < 0.2 and 20.0 < world.lane_s < 35.0 - 4.0
+    assert abs(world.lateral) < 0.3
+
+
+@pytest.mark.slow
+def test_expert_reaches_its_goal_at_default_density():
+    reasons = [list(demonstrate({"render": False}, seed=seed))[-1].done_reason for seed in range(2000, 2005)]
+    assert reasons.count("goal") >= 4, reasons
+    assert "collision" not in reasons

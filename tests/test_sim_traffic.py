@@ -1,0 +1,120 @@
+"""Array traffic: car following, red lights, sudden stops, junctions that keep flowing; pedestrians."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtlfd.sim.pedestrians import PedestrianParams, Pedestrians, build_sidewalk_graph
+from mtlfd.sim.state import RED, Agents
+from mtlfd.sim.town import build_grid_town
+from mtlfd.sim.traffic import FAR_M, Traffic, TrafficParams
+
+DT = 1.0 / 12.0
+
+
+@pytest.fixture(scope="module")
+def town():
+    return build_grid_town(seed=0, nx=3, ny=3, block_length=90.0, remove_fraction=0.0)  # 4-way centre
+
+
+def _traffic(town, n, **params) -> Traffic:
+    return Traffic(town, n, TrafficParams(**params), np.random.default_rng(0), ego_lane=0, ego_s=10.0)
+
+
+def _run(town, tr: Traffic, seconds: float, lights=None):
+    for k in range(int(seconds / DT)):
+        states = lights if lights is not None else town.light_states(k * DT, 15.0, 3.0, 2.0, 5.0)
+        tr.step(DT, states, np.full(len(tr.s), FAR_M), drive_ego=True)
+
+
+def test_follower_stops_behind_a_stopped_leader(town):
+    tr = _traffic(town, 2, sudden_stop_rate=0.0)
+    lane = int(town.road_lane_ids[0])
+    tr.lane[:] = lane
+    tr.s[:] = [5.0, 40.0, 10.0]
+    tr.v[:] = [8.0, 0.0, 8.0]
+    tr.stop_timer[1] = 1e9  # the leader stays stopped
+    tr.next_lane = tr._choose_next(tr.lane)
+    _run(town, tr, 15.0, (np.zeros(town.n_lanes, np.int8), np.zeros(town.n_lanes, bool)))
+    gaps = np.diff(np.sort(tr.s)) - 0.5 * (tr.length[:-1] + tr.length[1:])
+    assert tr.v[[0, 2]].max() < 0.2 and tr.s[1] == 40.0
+    assert gaps.min() > 0.5  # stopped with a gap, no overlap
+
+
+def test_vehicles_stop_at_a_red_light(town):
+    tr = _traffic(town, 1, sudden_stop_rate=0.0)
+    lane = next(int(r) for r in town.road_lane_ids if town.junctions[town.junction[r]].signalled)
+    tr.lane[:], tr.s[:], tr.v[:] = lane, [town.length[lane] - 60.0, town.length[lane] - 40.0], 10.0
+    tr.next_lane = tr._choose_next(tr.lane)
+    red = (np.full(town.n_lanes, RED, np.int8), np.zeros(town.n_lanes, bool))
+    _run(town, tr, 20.0, red)
+    assert (tr.lane == lane).all() and (tr.v < 0.1).all()
+    assert (tr.s < town.length[lane]).all()
+
+
+def test_sudden_stops_halt_npcs_for_a_while(town):
+    tr = _traffic(town, 20, sudden_stop_rate=0.5, sudden_stop_s=(3.0, 4.0))
+    _run(town, tr, 3.0)
+    assert (tr.stop_timer[1:] > 0).sum() >= 3
+
+
+def test_traffic_keeps_flowing_without_overlaps(town):
+    tr = _traffic(town, 30)
+    moved = np.zeros(len(tr.s), bool)
+    max_stopped = 0.0
+    for k in range(int(120 / DT)):
+        tr.step(DT, town.light_states(k * DT, 15.0, 3.0, 2.0, 5.0), np.full(len(tr.s), FAR_M), drive_ego=True)
+        moved |= tr.v > 2.0
+        max_stopped = max(max_stopped, float(tr.stopped_for.max()))
+        order = np.lexsort((tr.s, tr.lane))
+        same = tr.lane[order][1:] == tr.lane[order][:-1]
+        gaps = np.diff(tr.s[order]) - 0.5 * (tr.length[order][1:] + tr.length[order][:-1])
+        assert (gaps[same] > -0.5).all(), "two vehicles overlap in a lane"
+    assert moved.all()
+    assert max_stopped < 60.0  # no junction deadlock
+
+
+def test_too_many_vehicles_for_the_town_is_a_clear_error(town):
+    with pytest.raises(ValueError, match="room for about"):
+        _traffic(town, 2000)
+
+
+def test_pedestrians_stay_on_sidewalks_unless_crossing_and_some_cross(town):
+    graph = build_sidewalk_graph(town)
+    peds = Pedestrians(graph, 40, PedestrianParams(crossing_cost=(1.0, 2.0)), np.random.default_rng(1))
+    crossed = np.zeros(40, bool)
+    for k in range(int(60 / DT)):
+        peds.step(DT, Agents.empty())
+        crossed |= peds.crossing
+        if k % 6:
+            continue  # check the positions twice a second
+        on_walk = ~peds.crossing
+        d = town.centreline_distance(peds.pos[on_walk])
+        half = 0.5 * town.lane_width
+        assert (d > half - 0.05).all(), "a pedestrian walks on the road outside a crossing"
+        assert (d < half + town.sidewalk_width + 1.6).all()  # within reach of the band (bend corners)
+    assert crossed.sum() >= 5
+
+
+def test_pedestrians_wait_at_the_kerb_for_close_moving_vehicles(town):
+    graph = build_sidewalk_graph(town)
+    peds = Pedestrians(graph, 60, PedestrianParams(crossing_cost=(1.0, 1.0)), np.random.default_rng(2))
+    for _ in range(200):
+        peds.step(DT, Agents.empty())
+        if peds.crossing.any():
+            break
+    i = int(np.flatnonzero(peds.crossing)[0])
+    peds.pos[i] = graph.nodes[peds.leg_start[i]]
+    car = Agents(
+        peds.pos[i][None] + 5.0,
+        np.zeros(1),
+        np.full(1, 8.0),
+        np.full(1, 4.5),
+        np.full(1, 1.8),
+        np.ones(1),
+        np.zeros((1, 3), np.uint8),
+    )
+    before = peds.pos[i].copy()
+    peds.step(DT, car)
+    assert peds.waiting[i] and np.array_equal(peds.pos[i], before)

@@ -1,0 +1,75 @@
+"""Eq. 3 and its presets: the right terms are zeroed, the mask is honoured, bad weights are refused."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from fixtures_training import synthetic_batch
+
+from mtlfd import names
+from mtlfd.models import build_network
+from mtlfd.registries import AUX_PRESETS
+from mtlfd.registry import RegistryError
+from mtlfd.training.losses import LossWeights, build_weights, masked_affordance_mse, mtlfd_loss
+
+torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize(
+    ("preset", "alpha", "beta"),
+    [("full", 0.1, 0.2), ("none", 0.0, 0.0), ("affordances", 0.1, 0.0), ("primitives", 0.0, 0.2)],
+)
+def test_presets(preset: str, alpha: float, beta: float) -> None:
+    assert build_weights(preset) == LossWeights(alpha, beta, 1e-5)
+
+
+def test_total_is_the_weighted_sum_of_the_terms() -> None:
+    torch.manual_seed(0)
+    net = build_network(
+        {"history": 6, "encoder": {"type": "small_cnn"}, "fusion": {"type": "concat"}, "feature_dim": 32}
+    )
+    batch = synthetic_batch(batch=3, height=32, width=32)
+    out = net(batch["frames"], batch["speed"], batch["command"])
+    for preset in AUX_PRESETS.names():
+        w = build_weights(preset)
+        t = mtlfd_loss(out, batch, w, net.parameters())
+        expected = t["control"] + w.alpha * t["affordances"] + w.beta * t["primitives"] + w.gamma * t["l2"]
+        torch.testing.assert_close(t["loss"], expected)
+    none = mtlfd_loss(out, batch, build_weights("none"), net.parameters())
+    none["loss"].backward()
+    # with alpha = beta = 0 the auxiliary heads' last layers get gradient only through the control path
+    assert net.affordance_head.net[-1].weight.grad is not None
+
+
+def test_zero_weights_remove_the_auxiliary_gradients() -> None:
+    out = {
+        "controls": torch.zeros(2, 3, requires_grad=True),
+        "affordances": torch.zeros(2, 13, requires_grad=True),
+        "primitive_logits": torch.zeros(2, 8, requires_grad=True),
+    }
+    batch = synthetic_batch(batch=2)
+    mtlfd_loss(out, batch, LossWeights(0.0, 0.0, 0.0))["loss"].backward()
+    assert out["affordances"].grad is None and out["primitive_logits"].grad is None
+    assert out["controls"].grad.abs().sum() > 0
+
+
+def test_affordance_loss_uses_only_valid_entries_in_normalised_units() -> None:
+    scales = torch.tensor(names.affordance_scales())
+    target = torch.full((1, 13), 10.0)
+    mask = torch.zeros(1, 13, dtype=torch.bool)
+    mask[0, 0] = True  # lead_distance = 10 m valid, everything else "nothing there"
+    pred = target / scales
+    pred[0, 1:] = 100.0  # wildly wrong where invalid: must not count
+    assert masked_affordance_mse(pred, target, mask) == 0
+    pred[0, 0] = 0.0
+    torch.testing.assert_close(masked_affordance_mse(pred, target, mask), (10.0 / scales[0]) ** 2)
+    assert masked_affordance_mse(pred, target, torch.zeros_like(mask)) == 0
+
+
+def test_negative_or_unknown_weights_fail_with_one_sentence() -> None:
+    with pytest.raises(ValueError, match=r"^loss weight alpha=-0.1 must be >= 0$"):
+        build_weights({"type": "full", "alpha": -0.1})
+    with pytest.raises(
+        RegistryError, match="unknown aux preset 'half'; valid names: affordances, full, none, primitives"
+    ):
+        build_weights("half")

@@ -1,0 +1,110 @@
+"""MTLfDModule: plain-container checkpoints that reload without Hydra, metrics, precision, schedules."""
+
+from __future__ import annotations
+
+import math
+
+import lightning.pytorch as pl
+import pytest
+import torch
+from fixtures_training import SyntheticDataModule, synthetic_batch
+
+from mtlfd import names
+from mtlfd.training.metrics import Figure3Metrics
+from mtlfd.training.module import MTLfDModule
+
+torch.set_num_threads(1)
+
+MODEL = {
+    "history": 6,
+    "encoder": {"type": "small_cnn", "channels": [8, 8, 16, 16, 32]},
+    "fusion": {"type": "attention", "slots": 8},
+    "feature_dim": 32,
+}
+
+
+def _fit(tmp_path, precision: str = "32-true", scheduler: dict | None = None, steps: int = 4) -> pl.Trainer:
+    module = MTLfDModule(
+        MODEL,
+        {"type": "full"},
+        {"lr": 1e-3, "scheduler": scheduler or {"type": "none"}},
+        {"history": 6, "height": 36, "width": 64, "camera": {"fov_deg": 100.0}},
+    )
+    trainer = pl.Trainer(
+        max_steps=steps,
+        default_root_dir=tmp_path,
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        precision=precision,
+        val_check_interval=2,
+        check_val_every_n_epoch=None,
+        num_sanity_val_steps=0,
+        accelerator="cpu",
+    )
+    trainer.fit(module, datamodule=SyntheticDataModule(n_train=16, n_val=8))
+    return trainer
+
+
+def test_checkpoint_reloads_without_hydra_and_predicts_identically(tmp_path) -> None:
+    trainer = _fit(tmp_path)
+    path = tmp_path / "m.ckpt"
+    trainer.save_checkpoint(path)
+    raw = torch.load(path, weights_only=True)  # plain containers only: no pickled code
+    assert raw["hyper_parameters"]["data_spec"]["camera"] == {"fov_deg": 100.0}
+    reloaded = MTLfDModule.load_from_checkpoint(path, map_location="cpu").eval()
+    original = trainer.lightning_module.eval()
+    batch = synthetic_batch(batch=3)
+    with torch.no_grad():
+        a = original(batch["frames"], batch["speed"], batch["command"])
+        b = reloaded(batch["frames"], batch["speed"], batch["command"])
+    for key in ("controls", "affordances", "primitive_logits"):
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0)
+
+
+def test_bf16_mixed_trains_on_cpu(tmp_path) -> None:
+    trainer = _fit(tmp_path, precision="bf16-mixed")
+    assert trainer.global_step == 4
+    assert math.isfinite(float(trainer.callback_metrics["val/control_mse"]))
+
+
+@pytest.mark.parametrize(
+    ("scheduler", "ratio"),
+    [({"type": "step", "step_size": 2, "gamma": 0.5}, 0.25), ({"type": "cosine", "min_lr_ratio": 0.1}, 0.1)],
+)
+def test_lr_decays_per_step(tmp_path, scheduler: dict, ratio: float) -> None:
+    trainer = _fit(tmp_path, scheduler=scheduler)
+    lr = trainer.optimizers[0].param_groups[0]["lr"]
+    assert lr == pytest.approx(1e-3 * ratio)
+
+
+def test_bad_optim_config_fails_before_building() -> None:
+    with pytest.raises(
+        ValueError, match=r"unknown optim\.scheduler\.type 'linear'; valid names: none, step, cosine"
+    ):
+        MTLfDModule(MODEL, {"type": "full"}, {"scheduler": {"type": "linear"}})
+
+
+def test_figure3_metrics_on_known_values() -> None:
+    metrics = Figure3Metrics()
+    batch = synthetic_batch(batch=2)
+    batch["controls"] = torch.tensor([[0.0, 1.0, 0.0], [0.5, 0.0, 1.0]])
+    batch["affordance_mask"][:] = False
+    batch["affordance_mask"][0, 0] = True
+    batch["affordances"][0, 0] = 20.0
+    batch["primitives"] = torch.zeros(2, 8)
+    batch["primitives"][0, 1] = 1.0
+    outputs = {
+        "controls": torch.tensor([[0.0, 0.5, 0.0], [0.5, 0.0, 0.0]]),
+        "affordances": torch.zeros(2, 13),
+        "primitive_logits": torch.full((2, 8), -1.0),
+    }
+    outputs["affordances"][0, 0] = 15.0 / names.affordance_scales()[0]  # predicts 15 m, truth 20 m
+    metrics.update(outputs, batch)
+    m = metrics.compute()
+    assert m["control_mse_throttle"] == pytest.approx(0.125) and m["control_mse_brake"] == pytest.approx(0.5)
+    assert m["affordance_mae_lead_distance"] == pytest.approx(5.0)
+    assert math.isnan(m["affordance_mae_lead_speed"])  # never valid: NaN, not 0
+    assert m["primitive_accuracy"] == pytest.approx(0.5)  # sample 0 misses speed_up
+    assert m["primitive_accuracy_speed_up"] == pytest.approx(0.5)
+    assert m["primitive_accuracy_halt"] == pytest.approx(1.0)
