@@ -37,38 +37,88 @@ def main() -> None:
     """Runs the four steps into ``--out`` and prints where everything is."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--out", default="outputs/quickstart", help="folder for everything it writes")
-    parser.add_argument("--steps", type=int, default=600, help="training steps per variant")
+    parser.add_argument("--steps", type=int, default=300, help="training steps per variant")
     parser.add_argument("--episodes", type=int, default=12, help="demonstration episodes")
     args = parser.parse_args()
     out = (ROOT / args.out).resolve()
     data, multirun = out / "data", out / "train"
-    common = ["sim=tiny", "data=tiny", f"data.path={data}"]
+    # a 128x72 camera keeps the small CNN at ~1 min per 100 steps on 2 cores (320x180 is ~6x slower)
+    camera = ["sim.sensors.rgb.width=128", "sim.sensors.rgb.height=72"]
+    common = ["sim=tiny", "data=tiny", f"data.path={data}", *camera]
     timings = {
         "generate": run(
             "generate",
-            [PYTHON, "-m", "mtlfd.cli.generate", *common, f"episodes={args.episodes}", "frames=100000",
-             f"hydra.run.dir={out}/generate"],
+            [
+                PYTHON,
+                "-m",
+                "mtlfd.cli.generate",
+                *common,
+                f"episodes={args.episodes}",
+                f"hydra.run.dir={out}/generate",
+            ],
         ),
         "train": run(
             "train",
-            [PYTHON, "train.py", "-m", *common, "encoder=small_cnn", "fusion=attention,concat", "aux=full",
-             f"trainer.max_steps={args.steps}", "trainer.val_check_interval=100", "data.generate.enabled=false",
-             "trainer.enable_progress_bar=false", f"hydra.sweep.dir={multirun}"],
+            [
+                PYTHON,
+                "train.py",
+                "-m",
+                *common,
+                "encoder=small_cnn",
+                "fusion=attention,concat",
+                "aux=full",
+                f"trainer.max_steps={args.steps}",
+                "trainer.val_check_interval=100",
+                "data.generate=null",
+                "trainer.enable_progress_bar=false",
+                f"hydra.sweep.dir={multirun}",
+            ],
         ),
     }
     jobs = sorted(p for p in multirun.iterdir() if (p / "checkpoints" / "last.ckpt").is_file())
     start = time.perf_counter()
     for job in jobs:
-        run("evaluate", [PYTHON, "-m", "mtlfd.cli.evaluate", "suite=tiny",
-                         f"checkpoint={job}/checkpoints/last.ckpt", "video=true", f"hydra.run.dir={job}/eval"])
-    run("evaluate expert", [PYTHON, "-m", "mtlfd.cli.evaluate", "suite=tiny", "policy=expert",
-                            f"hydra.run.dir={out}/expert_eval"])
+        run(
+            "evaluate",
+            [
+                PYTHON,
+                "-m",
+                "mtlfd.cli.evaluate",
+                "suite=tiny",
+                f"checkpoint={job}/checkpoints/last.ckpt",
+                "video=true",
+                f"hydra.run.dir={job}/eval",
+            ],
+        )
+    run(
+        "evaluate expert",
+        [
+            PYTHON,
+            "-m",
+            "mtlfd.cli.evaluate",
+            "suite=tiny",
+            "policy=expert",
+            f"hydra.run.dir={out}/expert_eval",
+        ],
+    )
     timings["evaluate"] = time.perf_counter() - start
-    timings["report"] = run("report", [PYTHON, "-m", "mtlfd.cli.report", f"multirun={multirun}",
-                                       f"out_dir={out}/report", f"hydra.run.dir={out}/report_run"])
+    timings["report"] = run(
+        "report",
+        [
+            PYTHON,
+            "-m",
+            "mtlfd.cli.report",
+            f"multirun={multirun}",
+            f"out_dir={out}/report",
+            f"hydra.run.dir={out}/report_run",
+        ],
+    )
     (out / "timings.json").write_text(json.dumps(timings, indent=2))
-    print("\n[quickstart] done in {:.0f} s ({})".format(
-        sum(timings.values()), ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())))
+    print(
+        "\n[quickstart] done in {:.0f} s ({})".format(
+            sum(timings.values()), ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())
+        )
+    )
     print(f"  dataset      {data}  (mtlfd-dataset info {data})")
     for job in jobs:
         print(f"  checkpoint   {job}/checkpoints/last.ckpt")

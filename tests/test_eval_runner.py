@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from mtlfd.cli.evaluate import with_training_camera
 from mtlfd.eval.policy import CheckpointError
 from mtlfd.eval.runner import PolicySpec, run_suite, write_results
 from mtlfd.eval.simlink import make_env, preflight, save_video
@@ -145,9 +146,9 @@ def test_entering_a_junction_on_red_is_an_infraction() -> None:
     from mtlfd.eval.simlink import StepTracker
     from mtlfd.sim.state import GREEN, RED
 
-    # lane 0: a signalled road lane; lane 1: the junction connector after it
+    # lane 0: a signalled road lane; lane 1: the junction connector after it (its state = the movement's)
     world = SimpleNamespace(
-        town=SimpleNamespace(is_connector=np.array([False, True])), lights=np.array([RED, GREEN])
+        town=SimpleNamespace(is_connector=np.array([False, True])), lights=np.array([GREEN, RED])
     )
     env = SimpleNamespace(unwrapped=SimpleNamespace(world=world, cfg=SimpleNamespace(record_hz=6.0)))
 
@@ -160,10 +161,18 @@ def test_entering_a_junction_on_red_is_an_infraction() -> None:
         }
 
     tracker = StepTracker(env, info(0, 0.0))
-    assert not tracker.facts(info(0, 1.0)).red_light  # approaching
+    assert not tracker.facts(info(0, 1.0)).red_light  # approaching a red movement
     entering = tracker.facts(info(1, 2.0))
     assert entering.red_light and entering.distance == pytest.approx(1.0)
     assert not tracker.facts(info(1, 3.0)).red_light  # one infraction per crossing
     world.lights = np.array([GREEN, GREEN])
     tracker = StepTracker(env, info(0, 0.0))
+    world.lights = np.array([RED, RED])  # turned red during the step the ego crossed: legal
     assert not tracker.facts(info(1, 1.0)).red_light
+
+
+def test_evaluation_drives_with_the_camera_the_checkpoint_was_trained_on(small_camera_ckpt: Path) -> None:
+    sim = {**SIM, "sensors": {"rgb": {"type": "front_camera", "width": 320, "height": 180, "fov_deg": 90.0}}}
+    rgb = with_training_camera(sim, str(small_camera_ckpt))["sensors"]["rgb"]
+    assert (rgb["width"], rgb["height"], rgb["fov_deg"], rgb["type"]) == (W, H, 100.0, "front_camera")
+    assert sim["sensors"]["rgb"]["width"] == 320  # the caller's config is not modified

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import subprocess
 import sys
@@ -54,6 +55,7 @@ def test_frames_are_not_blank_and_change_as_the_ego_moves():
         ({"sensors": {"rgb": {"type": "front_camera", "fov_deg": 180.0}}}, "fov_deg"),
         ({"colour": "red"}, "unknown sim config keys"),
         ({"traffic": {"idm": 1}}, "unknown traffic keys"),
+        ({"lights": {"min_green_s": 20.0}}, "min_green_s"),
     ],
 )
 def test_bad_config_fails_with_one_clear_error_before_simulating(override, message):
@@ -105,3 +107,26 @@ def test_same_seed_same_episode_within_and_across_processes():
     assert _hash(a) == _hash(b) != _hash(c)
     other = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, check=True)
     assert other.stdout.strip().splitlines()[-1] == _hash(a)
+
+
+@pytest.mark.parametrize("name", ["default", "tiny"])
+def test_sim_option_files_validate_and_default_matches_the_code(name):
+    from omegaconf import OmegaConf
+
+    from mtlfd.paths import REPO_ROOT
+    from mtlfd.sim.config import SimConfig, get_town
+
+    folder = REPO_ROOT / "conf" / "sim"
+    cfg = OmegaConf.load(folder / f"{name}.yaml")
+    base = OmegaConf.create()
+    for entry in cfg.pop("defaults", []):
+        if entry != "_self_":
+            base = OmegaConf.merge(base, OmegaConf.load(folder / f"{entry}.yaml"))
+    sim = SimConfig.from_mapping(OmegaConf.merge(base, cfg))
+    if name == "default":  # the YAML spells out the code's defaults
+        code = SimConfig.from_mapping({})
+        assert dataclasses.replace(sim, town=code.town, expert=code.expert) == code
+        assert get_town(sim.town).roads == get_town(code.town).roads
+        assert get_town(sim.town).road_length_m == get_town(code.town).road_length_m
+    else:
+        assert sim.n_vehicles < 20 and sim.town["nx"] * sim.town["ny"] <= 6

@@ -1,7 +1,7 @@
 # @package _global_
 # The tiny suite: short episodes in the tiny town, for tests and the quickstart (docs/benchmark.md).
 #   mtlfd-evaluate suite=tiny [checkpoint=PATH]
-# 3 cells x 2 towns x 3 seeds x 1 episode = 18 episodes, about a minute for the expert on 2 cores.
+# 3 cells x 2 towns x 3 seeds x 1 episode = 18 episodes (the expert: ~3 min on this busy 2-core machine).
 defaults:
   - override /sim: tiny
 

@@ -27,7 +27,7 @@ load_all()
 
 #: The keys evaluation reads (the rest, e.g. ``paths`` and ``hydra``, is never resolved here).
 KEYS = ("suite", "sim", "policy", "checkpoint", "expert", "workers", "device", "precision", "video",
-        "video_episodes", "video_format", "progress", "out_dir")  # fmt: skip
+        "video_episodes", "video_format", "progress", "out_dir", "camera_from_checkpoint")  # fmt: skip
 
 
 def _plain(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
@@ -54,6 +54,25 @@ def policy_spec(cfg: Mapping[str, Any]) -> Any:
     return PolicySpec("expert", expert=cfg.get("expert"))
 
 
+def with_training_camera(sim: Mapping[str, Any], checkpoint: str) -> dict[str, Any]:
+    """``sim`` with its front camera replaced by the one the checkpoint's training data was recorded with.
+
+    A policy only makes sense with the camera it learned from (size and field of view), so by default
+    the evaluation drives with that camera rather than failing on a mismatch
+    (``camera_from_checkpoint=false`` keeps the sim config's camera, and the policy's check then says so).
+    """
+    from mtlfd.eval.policy import load_checkpoint
+
+    spec = load_checkpoint(checkpoint)["hyper_parameters"].get("data_spec") or {}
+    camera = dict(spec.get("camera") or {})
+    camera.update({key: int(spec[key]) for key in ("width", "height") if key in spec})
+    if not camera:
+        return dict(sim)
+    sensors = dict(sim.get("sensors") or {})
+    sensors["rgb"] = {**dict(sensors.get("rgb") or {}), **camera}
+    return {**sim, "sensors": sensors}
+
+
 def evaluate(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
     """Builds the suite, checks the policy against the env, drives every episode and writes results.
 
@@ -68,8 +87,13 @@ def evaluate(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
     from mtlfd.registries import SUITES
 
     plain = _plain(cfg)
-    suite = SUITES.build(plain["suite"], sim=plain["sim"])
     spec = policy_spec(plain)
+    if spec.kind == "expert" and not plain.get("video"):
+        # the expert reads the privileged world, never the camera: skip rendering (several x faster)
+        plain["sim"] = {**plain["sim"], "render": False}
+    if spec.checkpoint and plain.get("camera_from_checkpoint", True):
+        plain["sim"] = with_training_camera(plain["sim"], spec.checkpoint)
+    suite = SUITES.build(plain["suite"], sim=plain["sim"])
     if int(plain["workers"]) < 1:
         raise ValueError(f"workers must be >= 1, got {plain['workers']}")
     simlink.preflight(spec, suite)

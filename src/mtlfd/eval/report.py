@@ -232,8 +232,8 @@ def plot_figure3(jobs: Sequence[Job], out_dir: Path) -> list[Path]:
         ax.set_xlabel("training step")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        ax.set_title(f"{label}: mean over seeds, band = min..max")
+        ax.legend(fontsize=7, title="mean over seeds; band = min..max", title_fontsize=7)
+        ax.set_title(label, fontsize=10)
         fig.tight_layout()
         path = out_dir / f"{key}.png"
         fig.savefig(path)

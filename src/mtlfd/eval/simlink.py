@@ -82,16 +82,21 @@ class StepTracker:
         self.dt = step_seconds(env)
         self._pose = np.asarray(info["privileged"]["ego_pose"], np.float64)
         self._lane = int(info["privileged"]["lane"])
+        self._lights = np.array(self.env.world.lights)
 
     def _ran_red(self, lane: int) -> bool:
-        """True when the ego just left a signalled road lane into a junction on red."""
+        """True when the ego just entered a junction connector whose movement had been red for a step.
+
+        The connector's own state is the movement's signal (a protected left can be green while the
+        straight head is red); one step of grace keeps a crossing at the yellow -> red edge legal.
+        """
         from mtlfd.sim.state import RED
 
         world = self.env.world
         entered = (
             lane != self._lane and world.town.is_connector[lane] and not world.town.is_connector[self._lane]
         )
-        return bool(entered and world.lights[self._lane] == RED)
+        return bool(entered and world.lights[lane] == RED and self._lights[lane] == RED)
 
     def facts(self, info: Mapping[str, Any]) -> StepFacts:
         """The step that produced ``info``."""
@@ -110,7 +115,7 @@ class StepTracker:
             route_completion=float(info["route_completion"]),
             goal_reached=bool(events["goal"]),
         )
-        self._pose, self._lane = pose, lane
+        self._pose, self._lane, self._lights = pose, lane, np.array(self.env.world.lights)
         return facts
 
 

@@ -16,6 +16,7 @@ from typing import Any
 from mtlfd.registries import EXPERTS, SENSORS, TOWNS
 from mtlfd.sim.noise import NoiseParams
 from mtlfd.sim.pedestrians import PedestrianParams, SidewalkGraph, build_sidewalk_graph
+from mtlfd.sim.signals import LightParams
 from mtlfd.sim.town import Town
 from mtlfd.sim.traffic import TrafficParams
 
@@ -24,16 +25,6 @@ DEFAULT_SENSORS: dict[str, Any] = {
     "rgb": {"type": "front_camera", "width": 320, "height": 180, "fov_deg": 100.0},
     "bev": {"type": "bev", "size": 128, "metres": 40.0},
 }
-
-
-@dataclass(frozen=True)
-class LightParams:
-    """Signal timing (s): two phases, east-west then north-south, each opening with protected turns."""
-
-    left_s: float = 5.0
-    green_s: float = 15.0
-    yellow_s: float = 3.0
-    all_red_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -123,6 +114,7 @@ class SimConfig:
             raise ValueError(
                 f"sim_hz ({self.sim_hz}) must be a whole multiple of record_hz ({self.record_hz})"
             )
+        self.lights.validate()
         if self.max_time_s <= 0 or self.stuck_s <= 0:
             raise ValueError("max_time_s and stuck_s must be positive")
         if self.town.get("type") not in TOWNS:

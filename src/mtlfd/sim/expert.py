@@ -29,6 +29,9 @@ from mtlfd.sim.world import World
 #: Overtaking states.
 KEEP, OUT, BACK = 0, 1, 2
 
+#: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
+QUEUE_GAP_M = 20.0
+
 
 class RuleBasedExpert:
     """Privileged driver producing clean (steer, throttle, brake).
@@ -184,7 +187,9 @@ class RuleBasedExpert:
         if t.gap[0] > 25.0 or world.ego.speed > 6.0:
             return False
         slow = t.stop_timer[k] > 0 or t.v[k] < 0.3 * town.speed_limit[lane]
-        queued = t.leader[k] >= 0 or (town.length[lane] - t.s[k]) < 45.0
+        # Queued: something (vehicle, stop line, pedestrian) is close ahead of it -- ``leader`` alone
+        # names the next vehicle at any distance -- or it stands near the junction.
+        queued = t.gap[k] < QUEUE_GAP_M or (town.length[lane] - t.s[k]) < 45.0
         room = town.length[lane] - world.lane_s > t.gap[0] + t.length[k] + LENGTH_M + 35.0
         return bool(slow and not queued and room and self._oncoming(world)[0] > 90.0)
 

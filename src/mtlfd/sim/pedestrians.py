@@ -183,6 +183,7 @@ class Pedestrians:
         self.crossing = np.zeros(n, bool)  # True while the current leg is on the road
         self.waiting = np.zeros(n, bool)
         self.blocked_s = np.zeros(n)  # seconds standing in front of a vehicle
+        self.hemmed_s = np.zeros(n)  # the same, decaying slowly: blocked whichever way it turns
         self.velocity = np.zeros((n, 2))
         self._plans: list[list[tuple[int, bool, tuple[float, float]]]] = [[] for _ in range(n)]
         for i in range(n):
@@ -211,7 +212,8 @@ class Pedestrians:
 
         A pedestrian about to step onto the road waits while a moving vehicle is within ``gap_m``;
         one on the road stops rather than walk into a vehicle (a 0.5 m margin around its box), and
-        after a second of that turns back to the kerb it came from, so neither waits for the other.
+        after a second of that turns back to the kerb it came from, so neither waits for the other; one
+        hemmed in both ways for ~4 s is moved to a random sidewalk node.
 
         Args:
             dt: seconds.
@@ -224,7 +226,10 @@ class Pedestrians:
         direction = delta / np.maximum(dist, 1e-6)[:, None]
         blocked = self._blocked(self.pos + direction * speed[:, None] * dt, vehicles)
         self.blocked_s = np.where(blocked, self.blocked_s + dt, 0.0)
+        self.hemmed_s = np.where(blocked, self.hemmed_s + dt, np.maximum(self.hemmed_s - dt, 0.0))
         speed = np.where(blocked, 0.0, speed)
+        for i in np.flatnonzero(self.hemmed_s > 4.0):
+            self._respawn(int(i))
         for i in np.flatnonzero(self.blocked_s > 1.0):
             self._turn_back(int(i))
         self.velocity = direction * speed[:, None]
@@ -239,6 +244,14 @@ class Pedestrians:
         self.target[i] = self.graph.nodes[self.node[i]]
         self._plans[i] = []
         self.blocked_s[i] = 0.0
+
+    def _respawn(self, i: int) -> None:
+        """Moves pedestrian ``i``, hemmed in by cars both ways, to a random sidewalk node."""
+        self.node[i] = self.leg_start[i] = int(self.rng.integers(0, len(self.graph.nodes)))
+        self.pos[i] = self.target[i] = self.graph.nodes[self.node[i]]
+        self.crossing[i] = False
+        self._plans[i] = []
+        self.blocked_s[i] = self.hemmed_s[i] = 0.0
 
     def _blocked(self, nxt: np.ndarray, vehicles: Agents) -> np.ndarray:
         """True for crossing pedestrians whose next position ``nxt`` lies within 0.5 m of a vehicle's box."""

@@ -204,8 +204,16 @@ class Town:
             waiting at the line may clear the junction.
         """
         period = left_s + green_s + yellow_s + all_red_s
-        t = (time + self._phase_offset) % (2 * period)
-        phase, within = np.divmod(t, period)
+        return self.states_at(
+            (time + self._phase_offset) % (2 * period), green_s, yellow_s, all_red_s, left_s
+        )
+
+    def states_at(
+        self, clock: np.ndarray, green_s: float, yellow_s: float, all_red_s: float, left_s: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Like :meth:`light_states`, from each lane's own cycle clock (L,) in ``[0, 2 * period)`` s."""
+        period = left_s + green_s + yellow_s + all_red_s
+        phase, within = np.divmod(clock, period)
         own = phase == self._arm_of % 2
         states = np.where(within >= left_s + green_s, YELLOW, GREEN).astype(np.int8)
         states[(within >= left_s + green_s + yellow_s) | ~own] = RED

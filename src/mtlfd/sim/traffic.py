@@ -52,10 +52,10 @@ class TrafficParams:
         deadlock_s: seconds a waiting head yields to priority before it ignores it.
     """
 
-    a_max: float = 2.0
+    a_max: float = 3.0
     b_comf: float = 3.0
     b_hard: float = 8.0
-    headway_s: float = 1.2
+    headway_s: float = 1.0
     min_gap_m: float = 2.0
     speed_factor: tuple[float, float] = (0.8, 1.0)
     sudden_stop_rate: float = 0.005
@@ -279,7 +279,7 @@ class Traffic:
 
         Args:
             dt: seconds.
-            lights: (signal state, all-red clearance) per lane, from ``Town.light_states``.
+            lights: (signal state, all-red clearance) per lane, from ``Signals.states``.
             stop_gap: (N+1,) metres to a pedestrian ahead, FAR_M if none.
             drive_ego: also drive row 0 like an NPC (traffic-only runs); otherwise the world moves it.
         """

@@ -21,6 +21,7 @@ from mtlfd.sim.config import SimConfig, get_sidewalks, get_town
 from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M, EgoState
 from mtlfd.sim.pedestrians import PED_SIZE_M, Pedestrians
 from mtlfd.sim.planner import Route, plan_route
+from mtlfd.sim.signals import Signals
 from mtlfd.sim.state import Agents, TrafficLights, WorldSnapshot
 from mtlfd.sim.traffic import FAR_M, Traffic
 
@@ -81,7 +82,8 @@ class World:
         self.time = 0.0
         self.stopped_s = 0.0
         self.events = Events()
-        self.lights = self._light_states()[0]
+        self.signals = Signals(town, cfg.lights)
+        self.lights = self.signals.states()[0]
         self._light_lanes, self._light_pos, self._light_heading = self._signal_heads()
         self._sync_ego_row()
         self._npc_pos, self._npc_head = self.traffic.poses()
@@ -99,7 +101,7 @@ class World:
         self.ego = dynamics.step(self.ego, controls, dt)
         self._track_route()
         self._sync_ego_row()
-        self.lights, clearing = self._light_states()
+        self.lights, clearing = self.signals.states()
         pos, head = self._vehicle_poses()
         traffic = self.traffic
         traffic.step(
@@ -107,6 +109,7 @@ class World:
             (self.lights, clearing),
             self._pedestrian_gaps(pos, head, 0.5 * traffic.length, 0.5 * traffic.width),
         )
+        self.signals.advance(dt, traffic.lane, traffic.s, traffic.admitted, traffic.next_lane)
         self._npc_pos, self._npc_head = traffic.poses()
         pos, head = self._vehicle_poses()
         lengths = traffic.length.copy()
@@ -118,10 +121,6 @@ class World:
         self.stopped_s = self.stopped_s + dt if self.ego.speed < 0.1 else 0.0
         self.events = self._detect()
         return self.events
-
-    def _light_states(self) -> tuple[np.ndarray, np.ndarray]:
-        lp = self.cfg.lights
-        return self.town.light_states(self.time, lp.green_s, lp.yellow_s, lp.all_red_s, lp.left_s)
 
     def _track_route(self) -> None:
         """Updates the route index, the arc length on the current lane and the lateral offset (+ right)."""

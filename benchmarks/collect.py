@@ -1,0 +1,52 @@
+"""Collects every benchmark's markdown table from ``benchmarks/results/`` into ``docs/benchmarks.md``.
+
+Run the benchmark scripts first (each writes ``results/<name>.{json,md}``), then:
+
+    python benchmarks/collect.py
+
+so that every speed figure in the docs is one a script in this folder printed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+#: (results file stem, section title, the script that writes it), in data-flow order.
+SECTIONS = (
+    ("sim_speed", "Simulation (town, traffic, pedestrians) vs stock highway-env", "sim_speed.py"),
+    ("render_speed", "Sensors: front camera and bird's-eye view", "render_speed.py"),
+    ("data_pipeline", "Dataset on disk and the DataModule", "data_pipeline.py"),
+    ("train_step", "Training step: Lightning vs a hand-written PyTorch loop", "train_step.py"),
+    ("policy_latency_cpu", "Policy step latency vs bare model forward", "policy_latency.py"),
+)
+
+
+def collect(results: Path = HERE / "results") -> str:
+    """The docs page text: one section per benchmark, its table as the script wrote it."""
+    parts = [
+        "# Speed benchmarks\n",
+        "Every figure below was printed by a script in `benchmarks/` (run with one torch thread on the "
+        "2-core CPU machine the project is developed on; no GPU was available for these runs). "
+        "The machine was shared with other jobs while several of them ran, so absolute numbers are "
+        "pessimistic; each script runs its baseline side by side, so the ratios are the figures to trust. "
+        "Regenerate this page with `python benchmarks/collect.py`.\n",
+    ]
+    for stem, title, script in SECTIONS:
+        table = results / f"{stem}.md"
+        body = table.read_text().strip() if table.is_file() else "_not run yet_"
+        parts.append(
+            f"## {title}\n\n`python benchmarks/{script}` -> `benchmarks/results/{stem}.md`\n\n{body}\n"
+        )
+    return "\n".join(parts)
+
+
+def main() -> None:
+    """Writes docs/benchmarks.md."""
+    out = HERE.parent / "docs" / "benchmarks.md"
+    out.write_text(collect())
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,3 @@
+defaults: [default, _self_]
+lights:
+  green_s: 10.0
