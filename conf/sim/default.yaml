@@ -18,18 +18,18 @@ n_vehicles: 120
 n_pedestrians: 140
 sim_hz: 12.0           # physics sub-steps per second
 record_hz: 6.0         # recorded frames and expert decisions per second (paper: 6)
-max_time_s: 300.0      # truncation (routes are 0.3-1.3 km; signals and queues make ~4 m/s averages)
+max_time_s: 480.0      # truncation: a 1.3 km route (the longest) at CoRL2017's 10 km/h rule (eval.suites)
 stuck_s: 90.0          # standing still this long ends the episode ("no passage"; signal queues take ~40 s)
 n_goals: 1             # random goal lanes the route visits (one goal: routes of ~0.3-1 km)
 command_distance_m: 20.0  # turn commands start this far before a junction
 render: true           # false: skip cameras (black rgb) for fast statistics
 lights:                # two-phase signals at 4-way crossings (mtlfd.sim.signals)
-  left_s: 5.0          # protected turns open each phase (permissive lefts starve behind oncoming traffic)
+  left_s: 3.0          # protected turns open each phase (permissive lefts starve behind oncoming traffic)
   green_s: 15.0        # maximum green when actuated
   yellow_s: 3.0
   all_red_s: 2.0        # a left turner still waiting may clear the junction now
   actuated: true       # skip unused turn intervals, rest in green, gap out when the approaches empty
-  min_green_s: 5.0
+  min_green_s: 3.0
   demand_m: 30.0       # a vehicle this close to a stop line calls for green
 traffic:
   a_max: 3.0           # m/s^2; at 2.0 a car starting at the line holds the junction box ~5 s
@@ -37,7 +37,7 @@ traffic:
   b_hard: 8.0          # m/s^2
   headway_s: 1.0      # s, urban car following
   min_gap_m: 2.0
-  speed_factor: [0.8, 1.0]     # desired speed / limit, per NPC
+  speed_factor: [0.9, 1.0]     # desired speed / limit, per NPC
   sudden_stop_rate: 0.005      # per second per NPC: brake to a halt ("temporal noise", paper 4.1)
   sudden_stop_s: [2.0, 6.0]    # seconds stopped, uniform
   deadlock_s: 8.0              # a waiting head then ignores right of way (never conflicts)

@@ -38,12 +38,12 @@ class LightParams:
         demand_m: metres before a stop line within which a waiting or approaching vehicle calls.
     """
 
-    left_s: float = 5.0
+    left_s: float = 3.0
     green_s: float = 15.0
     yellow_s: float = 3.0
     all_red_s: float = 2.0
     actuated: bool = True
-    min_green_s: float = 5.0
+    min_green_s: float = 3.0
     demand_m: float = 30.0
 
     @property

@@ -57,7 +57,7 @@ class TrafficParams:
     b_hard: float = 8.0
     headway_s: float = 1.0
     min_gap_m: float = 2.0
-    speed_factor: tuple[float, float] = (0.8, 1.0)
+    speed_factor: tuple[float, float] = (0.9, 1.0)
     sudden_stop_rate: float = 0.005
     sudden_stop_s: tuple[float, float] = (2.0, 6.0)
     deadlock_s: float = 8.0

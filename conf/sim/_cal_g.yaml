@@ -1,3 +1,0 @@
-defaults: [default, _self_]
-lights:
-  green_s: 10.0
