@@ -68,7 +68,8 @@ def test_actuated_green_gaps_out_for_a_waiting_crossing_vehicle(town):
     states = [st[lanes[1]] for st in _run(signals, town, [(lanes[1], 5.0)], 2 * p.period)]
     first_green = states.index(GREEN) * DT
     # min green, then yellow and all-red, then the crossing phase (its turn interval skipped)
-    assert first_green == pytest.approx(p.min_green_s + p.yellow_s + p.all_red_s, abs=2 * DT)
+    # (each of the two jumps spends one step)
+    assert first_green == pytest.approx(p.min_green_s + p.yellow_s + p.all_red_s, abs=4 * DT)
     assert YELLOW not in states[: states.index(GREEN)]
 
 

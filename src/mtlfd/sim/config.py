@@ -50,7 +50,7 @@ class SimConfig:
     n_pedestrians: int = 140
     sim_hz: float = 12.0
     record_hz: float = 6.0
-    max_time_s: float = 300.0
+    max_time_s: float = 480.0
     stuck_s: float = 90.0
     n_goals: int = 1
     command_distance_m: float = 20.0
