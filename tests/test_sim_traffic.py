@@ -118,3 +118,18 @@ def test_pedestrians_wait_at_the_kerb_for_close_moving_vehicles(town):
     before = peds.pos[i].copy()
     peds.step(DT, car)
     assert peds.waiting[i] and np.array_equal(peds.pos[i], before)
+
+
+def test_a_car_follows_a_slow_turner_still_in_the_mouth_of_another_connector(town):
+    """Connectors of one lane diverge from a shared start: the straight-on car must not rear-end a turner."""
+    tr = _traffic(town, 1, sudden_stop_rate=0.0)
+    lane = int(town.road_lane_ids[0])
+    turn, straight = town.successors[lane][0], town.successors[lane][-1]
+    assert turn != straight
+    tr.lane[:], tr.s[:], tr.v[:] = [turn, lane], [1.0, town.length[lane] - 6.0], [1.0, 6.0]
+    tr.next_lane[:] = [town.successors[turn][0], straight]
+    tr.update_leaders(np.full(2, FAR_M))
+    assert tr.leader[1] == 0 and tr.gap[1] < 5.0
+    tr.s[0] = 12.0  # clear of the mouth: no longer in the way
+    tr.update_leaders(np.full(2, FAR_M))
+    assert tr.leader[1] != 0

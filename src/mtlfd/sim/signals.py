@@ -13,8 +13,7 @@ reads the approaches the way induction loops do -- a *call* is a vehicle not yet
   the crossing phase calls; ``green_s`` stays the maximum green, so the crossing phase is never
   starved.
 
-Fixed-time signals with 120 NPCs in the default town held ~13 % of the NPCs at red lights or in the
-queues behind them, most of them waiting for an empty crossing street.
+With fixed-time signals the NPCs queue at red lights in front of empty crossing streets.
 """
 
 from __future__ import annotations

@@ -184,7 +184,8 @@ class Traffic:
             self.length + self.length[np.maximum(leader, 0)]
         )
         gap = np.where(has, gap, FAR_M)
-        lead_v = np.where(has, self.v[np.maximum(leader, 0)], 0.0)
+        leader, gap = self._diverging_leaders(tail, first_id, leader, gap)
+        lead_v = np.where(leader >= 0, self.v[np.maximum(leader, 0)], 0.0)
         # Stop line: a vehicle not admitted stops 1 m before the end of a road lane.
         line = np.where(
             ~town.is_connector[lane] & ~self.admitted, town.length[lane] - s - 1.0 - 0.5 * self.length, FAR_M
@@ -196,6 +197,27 @@ class Traffic:
             leader = np.where(closer, -1, leader)
         self.gap, self.lead_v, self.leader = gap, lead_v, leader
         self._first_id = first_id
+
+    def _diverging_leaders(
+        self, tail: np.ndarray, first_id: np.ndarray, leader: np.ndarray, gap: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Also follows the rearmost vehicle on the *other* connectors of one's own road lane.
+
+        Connectors from one lane diverge from a shared mouth: a car turning right slowly still blocks
+        the straight path for its first length, although it is not on the follower's next lane.
+        """
+        town, s = self.town, self.s
+        on_road = tail & ~town.is_connector[self.lane]
+        to_end = town.length[self.lane] - s
+        for k in range(self._succ.shape[1]):
+            other = first_id[self._succ[self.lane, k]]
+            valid = on_road & (other >= 0) & (self._succ[self.lane, k] != self.next_lane)
+            o = np.maximum(other, 0)
+            valid &= s[o] < self.length[o] + 2.0  # its rear is still in the shared mouth
+            g = to_end + s[o] - 0.5 * (self.length + self.length[o])
+            closer = valid & (g < gap)
+            gap, leader = np.where(closer, g, gap), np.where(closer, other, leader)
+        return leader, gap
 
     def idm(self) -> np.ndarray:
         """(N+1,) m/s^2 IDM acceleration from the current gaps, with sudden stops braking hard."""
