@@ -1,7 +1,8 @@
 """`make quickstart`: the whole pipeline, CPU-sized, through the same commands a user types.
 
 1. ``mtlfd-generate``  expert demonstrations with DART noise in the tiny town (resumable);
-2. ``train.py -m``     two variants of the MT-LfD network (attention / concat fusion) on them;
+2. ``train.py -m``     the MT-LfD network (attention fusion, full auxiliary supervision) on them, as a
+                       one-job multirun (``--fusions attention,concat`` adds the no-attention baseline);
 3. ``mtlfd-evaluate``  each checkpoint, and the expert as the reference, closed-loop on the tiny suite;
 4. ``mtlfd-report``    the Figure 3 plots and a table with the closed-loop scores.
 
@@ -37,12 +38,14 @@ def main() -> None:
     """Runs the four steps into ``--out`` and prints where everything is."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--out", default="outputs/quickstart", help="folder for everything it writes")
-    parser.add_argument("--steps", type=int, default=300, help="training steps per variant")
+    # 300 steps learn the mean control (the policy never starts: behaviour cloning's inertia); 600 drive
+    parser.add_argument("--steps", type=int, default=600, help="training steps per variant")
+    parser.add_argument("--fusions", default="attention", help="comma-separated fusion variants to train")
     parser.add_argument("--episodes", type=int, default=12, help="demonstration episodes")
     args = parser.parse_args()
     out = (ROOT / args.out).resolve()
     data, multirun = out / "data", out / "train"
-    # a 128x72 camera keeps the small CNN at ~1 min per 100 steps on 2 cores (320x180 is ~6x slower)
+    # a 128x72 camera: the small CNN trains ~6x faster than on 320x180 frames
     camera = ["sim.sensors.rgb.width=128", "sim.sensors.rgb.height=72"]
     common = ["sim=tiny", "data=tiny", f"data.path={data}", *camera]
     timings = {
@@ -65,7 +68,7 @@ def main() -> None:
                 "-m",
                 *common,
                 "encoder=small_cnn",
-                "fusion=attention,concat",
+                f"fusion={args.fusions}",
                 "aux=full",
                 f"trainer.max_steps={args.steps}",
                 "trainer.val_check_interval=100",
