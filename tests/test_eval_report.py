@@ -100,6 +100,12 @@ def test_swept_keys_from_multirun_yaml_name_the_variants(multirun: Path) -> None
     }
 
 
+def test_a_single_job_is_labelled_by_its_research_choices(tmp_path: Path) -> None:
+    root = tmp_path / "one"
+    _write_job(root / "0", "attention", "full", 0, 1.0)
+    assert [j.variant for j in load_jobs(root)] == ["aux=full,fusion=attention"]  # not data.path
+
+
 def test_helpers() -> None:
     keep = lambda item: item.startswith("fusion")  # noqa: E731
     assert split_variant(["fusion=concat", "seed=2", "data=tiny"], keep) == ("fusion=concat", "2")

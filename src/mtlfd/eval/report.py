@@ -103,10 +103,18 @@ def split_variant(
 
 
 def _variant_filter(root: Path, overrides: Mapping[Path, list[str]]) -> Callable[[str], bool]:
-    """Keeps the swept keys' overrides (or, without ``multirun.yaml``, those not shared by every job)."""
+    """Keeps the swept keys' overrides (or, without ``multirun.yaml``, those not shared by every job).
+
+    A single job, or a multirun that swept nothing, is labelled by its research choices (the
+    registry-backed groups: encoder, fusion, aux, ...) rather than by every override it was given.
+    """
+    from mtlfd.registries import CONFIG_GROUPS
+
     swept = sweep_keys(root)
     if swept:
         return lambda item: item.partition("=")[0].lstrip("+~") in swept
+    if len(overrides) <= 1:
+        return lambda item: item.partition("=")[0].lstrip("+~") in CONFIG_GROUPS
     shared = (
         frozenset.intersection(*map(frozenset, overrides.values())) if len(overrides) > 1 else frozenset()
     )
