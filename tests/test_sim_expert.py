@@ -29,16 +29,22 @@ def test_every_lane_reaches_every_other_for_many_seeds():
             assert len(seen) == town.n_lanes
 
 
-def test_expert_overtakes_a_stopped_car_through_the_opposite_lane():
+def _behind_a_broken_down_car() -> World:
+    """The ego at 10 m along its first route lane at 3 m/s; one NPC stopped for good at 35 m on it."""
     world = World(SimConfig.from_mapping({**LONG, "n_vehicles": 1, "n_pedestrians": 0}), seed=0)
     lane = int(world.route.lanes[0])
     ln = world.town.lanes[lane]
     x, y = ln.position(10.0, 0.0)
     world.ego = EgoState(float(x), float(y), float(ln.heading_at(10.0)), 3.0)
     t = world.traffic
-    t.lane[1], t.s[1], t.v[1], t.stop_timer[1] = lane, 35.0, 0.0, 1e9  # broken down for good
+    t.lane[1], t.s[1], t.v[1], t.stop_timer[1] = lane, 35.0, 0.0, 1e9
     world.route_index = 0
     world.refresh()
+    return world
+
+
+def test_expert_overtakes_a_stopped_car_through_the_opposite_lane():
+    world = _behind_a_broken_down_car()
     expert = EXPERTS.build({"type": "rule_based"})
     lateral = []
     for _ in range(30 * 6):
@@ -56,15 +62,7 @@ def test_expert_overtakes_a_stopped_car_through_the_opposite_lane():
 
 
 def test_expert_waits_behind_a_stopped_car_when_overtaking_is_off():
-    world = World(SimConfig.from_mapping({**LONG, "n_vehicles": 1, "n_pedestrians": 0}), seed=0)
-    lane = int(world.route.lanes[0])
-    ln = world.town.lanes[lane]
-    x, y = ln.position(10.0, 0.0)
-    world.ego = EgoState(float(x), float(y), float(ln.heading_at(10.0)), 3.0)
-    t = world.traffic
-    t.lane[1], t.s[1], t.v[1], t.stop_timer[1] = lane, 35.0, 0.0, 1e9
-    world.route_index = 0
-    world.refresh()
+    world = _behind_a_broken_down_car()
     expert = EXPERTS.build({"type": "rule_based", "overtake": False})
     for _ in range(6 * 15):
         controls = expert(world)
