@@ -1,7 +1,8 @@
 """The gymnasium environment ``mtlfd/Town-v0`` (and ``mtlfd/TownTiny-v0``) around :class:`World`.
 
 * observation: ``Dict(rgb=Box(0, 255, (H, W, 3), uint8), speed=Box(0, inf, (1,), float32),
-  command=Discrete(4))`` -- the current front-camera frame, m/s, and the route command;
+  command=Discrete(4))`` -- the current front-camera frame, m/s, and the route command
+  (``observe=["rgb", "bev"]`` adds the bird's-eye view, ``bev=Box(0, 255, (h, w, 3), uint8)``);
 * action: ``Box([-1, 0, 0], [1, 1, 1])`` = (steer, throttle, brake), held for ``sim_hz / record_hz``
   physics sub-steps;
 * reward: metres of route progress in the step, -10 on a collision or leaving the road;
@@ -16,7 +17,7 @@ cameras are skipped and ``rgb`` is black (fast statistics runs).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -27,18 +28,10 @@ from mtlfd.names import COMMANDS
 from mtlfd.registries import SENSORS
 from mtlfd.sim.annotate import affordances
 from mtlfd.sim.config import SimConfig, get_raster
+from mtlfd.sim.registration import ENV_IDS, register_envs
 from mtlfd.sim.world import World
 
-ENV_IDS: dict[str, dict[str, Any]] = {
-    "mtlfd/Town-v0": {},
-    "mtlfd/TownTiny-v0": {
-        "town": {"type": "grid", "seed": 0, "nx": 3, "ny": 2, "block_length": 80.0},
-        "n_vehicles": 8,
-        "n_pedestrians": 10,
-        "max_time_s": 90.0,
-        "n_goals": 1,
-    },
-}
+__all__ = ["ENV_IDS", "TownEnv", "register_envs"]
 
 
 class TownEnv(gym.Env):
@@ -47,12 +40,18 @@ class TownEnv(gym.Env):
     Args:
         config: a sim config mapping (see ``conf/sim/default.yaml``) or a :class:`SimConfig`.
         render_mode: only ``"rgb_array"`` (the bird's-eye view if configured, else the front camera).
+        observe: the camera sensors whose frames the observation holds, by sensor name (default
+            ``("rgb",)``); ``("rgb", "bev")`` adds the bird's-eye view as ``obs["bev"]``, e.g.
+            ``gym.make("mtlfd/Town-v0", observe=["rgb", "bev"])``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 6}  # noqa: RUF012  (gymnasium convention)
 
     def __init__(
-        self, config: Mapping[str, Any] | SimConfig | None = None, render_mode: str | None = "rgb_array"
+        self,
+        config: Mapping[str, Any] | SimConfig | None = None,
+        render_mode: str | None = "rgb_array",
+        observe: Sequence[str] = ("rgb",),
     ) -> None:
         self.cfg = config if isinstance(config, SimConfig) else SimConfig.from_mapping(config)
         if render_mode not in (None, "rgb_array"):
@@ -60,10 +59,19 @@ class TownEnv(gym.Env):
         self.render_mode = render_mode
         self.sensors = {name: SENSORS.build(sensor) for name, sensor in self.cfg.sensors.items()}
         self.metadata = {**self.metadata, "render_fps": self.cfg.record_hz}
-        height, width = self.sensors["rgb"].shape[:2]
+        self.observe = tuple(dict.fromkeys(["rgb", *observe]))  # rgb always, first
+        unknown = [name for name in self.observe if name not in self.sensors]
+        if unknown:
+            raise ValueError(
+                f"observe={list(observe)} names sensors {unknown} that the sim config does not have; "
+                f"configured sensors: {', '.join(self.sensors)}"
+            )
         self.observation_space = spaces.Dict(
             {
-                "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
+                **{
+                    name: spaces.Box(0, 255, (*self.sensors[name].shape[:2], 3), np.uint8)
+                    for name in self.observe
+                },
                 "speed": spaces.Box(0.0, np.inf, (1,), np.float32),
                 "command": spaces.Discrete(len(COMMANDS)),
             }
@@ -114,7 +122,7 @@ class TownEnv(gym.Env):
     def _observation(self) -> dict[str, Any]:
         world = self.world
         return {
-            "rgb": self.render_sensor("rgb"),
+            **{name: self.render_sensor(name) for name in self.observe},
             "speed": np.array([world.ego.speed], np.float32),
             "command": int(world.command()),
         }
@@ -154,12 +162,3 @@ class TownEnv(gym.Env):
 def _arrays(value: object) -> dict[str, np.ndarray]:
     """A snapshot dataclass as a dict of fresh array copies (infos must not share memory across calls)."""
     return {name: np.array(array, copy=True) for name, array in vars(value).items()}
-
-
-def register_envs() -> None:
-    """Registers every id in :data:`ENV_IDS` with gymnasium (idempotent; call again in spawned workers)."""
-    from gymnasium.envs.registration import register, registry
-
-    for env_id, config in ENV_IDS.items():
-        if env_id not in registry:
-            register(id=env_id, entry_point="mtlfd.sim.env:TownEnv", kwargs={"config": config})
