@@ -9,8 +9,9 @@ import pytest
 import torch
 
 from mtlfd import names
-from mtlfd.models import build_network
+from mtlfd.models import build_network, count_parameters
 from mtlfd.models.encoders.resnet import ResNetEncoder, inflate_stem
+from mtlfd.models.mtlfd import DEFAULT_HEADS
 from mtlfd.plugins import load_builtins, load_plugins
 from mtlfd.registries import ENCODERS, FUSIONS, HEADS
 from mtlfd.registry import RegistryError
@@ -56,6 +57,112 @@ def test_every_fusion_in_the_network(fusion: str) -> None:
     assert out["primitive_logits"].shape == (B, len(names.PRIMITIVES))
     sum(out[k].sum() for k in ("controls", "affordances", "primitive_logits")).backward()
     assert all(p.grad is not None for p in net.fusion.parameters())
+
+
+def _attention_shape(net, frames: torch.Tensor) -> tuple[int, ...]:
+    """The documented attention shape: (B, K) over slots, (B, h, w) over the encoder's grid."""
+    if net.fusion.uses_spatial:
+        x = (frames.flatten(1, 2) - net.mean) / net.std
+        return (B, *net.encoder.forward_spatial(x).shape[2:])
+    return (B, net.fusion.by_speed.slots)
+
+
+@pytest.mark.parametrize("encoder", ENCODERS.names())
+@pytest.mark.parametrize("fusion", FUSIONS.names())
+def test_every_fusion_with_every_encoder_returns_its_attention(fusion: str, encoder: str) -> None:
+    net = build_network(_cfg(encoder=encoder, fusion=fusion))
+    frames, speed, command = _inputs()
+    out = net(frames, speed, command)
+    attention = out["attention"]
+    if hasattr(net.fusion, "by_speed"):
+        assert set(attention) == {"speed", "command", "affordances", "primitives"}
+        shape = _attention_shape(net, frames)
+        for weights in attention.values():
+            assert weights.shape == shape
+            torch.testing.assert_close(weights.flatten(1).sum(1), torch.ones(B))
+    else:
+        assert attention == {}
+    loss = sum(
+        out[k].square().mean() for k in ("controls", "affordances", "primitive_logits", "presence_logits")
+    )
+    loss.backward()
+    assert all(p.grad is not None for p in net.fusion.parameters())
+    assert net.encoder.in_channels == 18
+
+
+@pytest.mark.parametrize("encoder", ENCODERS.names())
+def test_spatial_map_pools_to_the_feature(encoder: str) -> None:
+    net = ENCODERS.build({"type": encoder}, in_channels=18).eval()
+    x = torch.rand(B, 18, H, W)
+    with torch.no_grad():
+        spatial = net.forward_spatial(x)
+        assert spatial.shape[:2] == (B, net.spatial_dim)
+        torch.testing.assert_close(spatial.mean((2, 3)), net(x))
+
+
+@pytest.mark.parametrize("fusion", FUSIONS.names())
+def test_the_control_head_uses_the_auxiliary_predictions(fusion: str) -> None:
+    """Fails when the control path ignores (or detaches) the affordances, presence or primitives."""
+    torch.manual_seed(0)
+    net = build_network(_cfg(fusion=fusion))
+    override = {
+        "affordances": torch.rand(B, len(names.AFFORDANCES), requires_grad=True),
+        "presence": torch.rand(B, len(names.AFFORDANCES), requires_grad=True),
+        "primitives": torch.rand(B, len(names.PRIMITIVES)).clamp(0.05, 0.95).requires_grad_(),
+    }
+    net(*_inputs(), aux_override=override)["controls"].sum().backward()
+    for key, value in override.items():
+        assert value.grad is not None and value.grad.abs().sum() > 0, key
+    # without an override the control loss reaches the auxiliary heads' weights (joint back-propagation)
+    net.zero_grad()
+    net(*_inputs())["controls"].sum().backward()
+    for head in (net.affordance_head, net.presence_head, net.primitive_head):
+        assert sum(p.grad.abs().sum() for p in head.parameters()) > 0
+
+
+def test_aux_override_changes_only_the_control_path() -> None:
+    torch.manual_seed(0)
+    net = build_network(_cfg()).eval()
+    zeros = {
+        "affordances": torch.zeros(B, len(names.AFFORDANCES)),
+        "presence": torch.zeros(B, len(names.AFFORDANCES)),
+        "primitives": torch.zeros(B, len(names.PRIMITIVES)),
+    }
+    with torch.no_grad():
+        plain, zeroed = net(*_inputs()), net(*_inputs(), aux_override=zeros)
+    torch.testing.assert_close(plain["affordances"], zeroed["affordances"])
+    assert not torch.allclose(plain["controls"], zeroed["controls"])
+    with pytest.raises(ValueError, match="unknown aux_override keys"):
+        net(*_inputs(), aux_override={"lead": torch.zeros(B)})
+
+
+def test_optional_heads_follow_the_config() -> None:
+    """No presence / speed entry (an older checkpoint's config) builds the network it was trained with."""
+    old = build_network(
+        _cfg(
+            heads={k: {"type": "mlp"} for k in ("affordances", "primitives")}
+            | {"controls": {"type": "control"}}
+        )
+    )
+    out = old(*_inputs())
+    assert old.presence_head is None and "presence_logits" not in out and "speed" not in out
+    heads = {"affordances": {"type": "mlp"}, "primitives": {"type": "mlp"}, "controls": {"type": "control"}}
+    with_speed = build_network(_cfg(heads={**heads, "speed": {"type": "mlp"}, "presence": None}))
+    assert with_speed(*_inputs())["speed"].shape == (B,)
+    with pytest.raises(ValueError, match=r"model\.heads\.controls is required"):
+        build_network(_cfg(heads={**heads, "controls": None}))
+
+
+def test_concat_wide_matches_attention_widths() -> None:
+    attention, wide = build_network(_cfg()), build_network(_cfg(fusion="concat_wide"))
+    assert (wide.fusion.obs_dim, wide.fusion.control_dim) == (
+        attention.fusion.obs_dim,
+        attention.fusion.control_dim,
+    )
+    counts = count_parameters(wide)
+    assert counts["total"] == sum(p.numel() for p in wide.parameters())
+    assert counts["total"] == sum(counts[k] for k in ("encoder", "project", "fusion", "heads"))
+    assert count_parameters(build_network(_cfg(fusion="concat")))["total"] < counts["total"]
 
 
 @pytest.mark.parametrize("head", HEADS.names())
@@ -109,6 +216,8 @@ def test_unknown_names_list_the_valid_ones() -> None:
         build_network(_cfg(encoder="resnet51"))
     with pytest.raises(RegistryError, match="unknown fusion 'nope'; valid names: attention, concat"):
         build_network(_cfg(fusion="nope"))
+    with pytest.raises(ValueError, match=r"unknown model\.heads"):
+        build_network(_cfg(heads={**DEFAULT_HEADS, "steering": {"type": "mlp"}}))
 
 
 def test_local_weights_inflate_the_rgb_stem(tmp_path) -> None:

@@ -4,6 +4,6 @@ Importing this package registers the built-in encoders, fusion blocks and heads.
 """
 
 from mtlfd.models import encoders, fusion, heads
-from mtlfd.models.mtlfd import MTLfDNet, build_network
+from mtlfd.models.mtlfd import MTLfDNet, build_network, count_parameters
 
-__all__ = ["MTLfDNet", "build_network", "encoders", "fusion", "heads"]
+__all__ = ["MTLfDNet", "build_network", "count_parameters", "encoders", "fusion", "heads"]

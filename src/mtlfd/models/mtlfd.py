@@ -1,12 +1,24 @@
 """The MT-LfD network (paper sec. 3.3), composed from ``ENCODERS``, ``FUSIONS`` and ``HEADS`` entries.
 
-``frames -> encoder -> projection -> fusion.observe(speed, command) -> affordance + primitive heads
--> fusion.auxiliary(affordances, primitives) -> control head``. The auxiliary predictions are not
-detached: the control loss trains them too, as in the paper's joint back-propagation.
+``frames -> encoder -> projection -> fusion.observe(speed, command) -> affordance + presence + primitive
+heads -> fusion.auxiliary(affordance query, primitives) -> control head``. The auxiliary predictions
+are not detached: the control loss trains them too, as in the paper's joint back-propagation.
+
+Two optional heads:
+
+* ``presence`` (on in ``conf/train.yaml``): one logit per affordance, "is its object there"
+  (trained against ``affordance_mask``). With it the affordance query of the auxiliary stage is
+  ``[values * presence, presence]`` (26 wide), so an absent object's capped or arbitrary value does
+  not drive the controls, and "nothing there" is never read as "something at 0 m".
+* ``speed`` (off by default; CILRS, Codevilla et al. 2019): the current speed predicted from the
+  image feature alone, before speed is fused in — a regulariser against the inertia problem of
+  behaviour cloning. Switched on by the loss weight ``aux.speed > 0`` (the LightningModule then
+  adds the head to the model config it saves), never by itself.
 """
 
 from __future__ import annotations
 
+import typing
 from collections.abc import Mapping
 from typing import Any
 
@@ -16,14 +28,18 @@ from torch import nn
 from mtlfd import names
 from mtlfd.registries import ENCODERS, FUSIONS, HEADS
 
-#: Heads used when a model config names none: one hidden layer of 256 each.
+#: Heads used when a model config names none: one hidden layer of 256 each (``speed`` is opt-in).
 DEFAULT_HEADS: dict[str, dict[str, Any]] = {
     "affordances": {"type": "mlp", "hidden": [256]},
+    "presence": {"type": "mlp", "hidden": [256]},
     "primitives": {"type": "mlp", "hidden": [256]},
     "controls": {"type": "control", "hidden": [256]},
 }
+#: Keys of ``aux_override`` (see :meth:`MTLfDNet.forward`).
+OVERRIDE_KEYS: tuple[str, ...] = ("affordances", "presence", "primitives")
 #: ImageNet statistics, so a locally loaded torchvision stem sees the inputs it was trained on.
 _MEAN, _STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
+_EPS = 1e-4  # probabilities are clamped to [eps, 1 - eps] before a logit
 
 
 class MTLfDNet(nn.Module):
@@ -32,7 +48,8 @@ class MTLfDNet(nn.Module):
     Args:
         encoder: an ``ENCODERS`` module with ``in_channels`` (= 3 * history) and ``out_dim``.
         fusion: a :class:`~mtlfd.models.fusion.base.Fusion` built for ``feature_dim``.
-        heads: ``affordances``, ``primitives`` and ``controls`` head modules.
+        heads: ``affordances``, ``primitives`` and ``controls`` head modules, optionally ``presence``
+            (13 logits, from the observation feature) and ``speed`` (1 value, from the image feature).
         feature_dim: width the encoder output is projected to before fusion.
         channels_last: feed the encoder channels-last tensors (faster convolutions on GPUs).
     """
@@ -52,6 +69,13 @@ class MTLfDNet(nn.Module):
         self.affordance_head = heads["affordances"]
         self.primitive_head = heads["primitives"]
         self.control_head = heads["controls"]
+        self.presence_head = heads.get("presence")
+        self.speed_head = heads.get("speed")
+        if fusion.uses_spatial and not hasattr(encoder, "forward_spatial"):
+            raise ValueError(
+                f"fusion {type(fusion).__name__} attends over a spatial map, but encoder "
+                f"{type(encoder).__name__} has no forward_spatial(); pick an encoder that has one"
+            )
         self.channels_last = channels_last
         frames = encoder.in_channels // 3
         self.register_buffer("mean", torch.tensor(_MEAN).repeat(frames).view(1, -1, 1, 1), persistent=False)
@@ -62,37 +86,94 @@ class MTLfDNet(nn.Module):
         """Frames per input window (history + current)."""
         return self.encoder.in_channels // 3
 
-    def forward(self, frames: torch.Tensor, speed: torch.Tensor, command: torch.Tensor) -> dict[str, Any]:
+    def forward(
+        self,
+        frames: torch.Tensor,
+        speed: torch.Tensor,
+        command: torch.Tensor,
+        aux_override: Mapping[str, torch.Tensor] | None = None,
+    ) -> dict[str, Any]:
         """Runs the network on one batch.
 
         Args:
             frames: (B, T, 3, H, W) float in [0, 1], oldest first; T must equal :attr:`history`.
             speed: (B,) m/s.
             command: (B,) int64 indices into ``names.COMMANDS``.
+            aux_override: replaces what feeds the *control path* (the auxiliary-task fusion), for
+                intervention tests; the returned auxiliary predictions stay the network's own. Keys
+                (each optional): ``affordances`` (B, 13) normalised values, ``presence`` (B, 13) and
+                ``primitives`` (B, 8) probabilities in [0, 1]. ``None`` (default) is the plain path.
 
         Returns:
             ``controls`` (B, 3) (steer in [-1, 1], throttle and brake in [0, 1]), ``affordances`` (B, 13)
             normalised by ``names.affordance_scales()``, ``primitive_logits`` (B, 8), ``attention``: a
-            dict of (B, K) weights (``speed``, ``command``, ``affordances``, ``primitives``; empty for
-            fusions without attention).
+            dict (``speed``, ``command``, ``affordances``, ``primitives``) of weights summing to 1 per
+            sample, (B, K) over feature slots (``attention``) or (B, h, w) over the encoder grid
+            (``spatial_attention``), empty for fusions without attention; with those heads also
+            ``presence_logits`` (B, 13) and ``speed`` (B,) in units of ``names.SPEED_CAP_MS``.
         """
         if frames.dim() != 5 or frames.shape[1] != self.history:
             raise ValueError(f"expected frames (B, {self.history}, 3, H, W), got {tuple(frames.shape)}")
+        unknown = set(aux_override or {}) - set(OVERRIDE_KEYS)
+        if unknown:
+            raise ValueError(
+                f"unknown aux_override keys {sorted(unknown)}; valid: {', '.join(OVERRIDE_KEYS)}"
+            )
         x = (frames.flatten(1, 2) - self.mean) / self.std
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
-        feature = self.project(self.encoder(x))
+        extra: dict[str, torch.Tensor] = {}
+        if self.fusion.uses_spatial:
+            extra["spatial"] = self.encoder.forward_spatial(x)
+            pooled = extra["spatial"].mean((2, 3))
+        else:
+            pooled = self.encoder(x)
+        feature = self.project(pooled)
         scaled_speed = (speed.float() / names.SPEED_CAP_MS).unsqueeze(1)
-        obs, obs_attention = self.fusion.observe(feature, scaled_speed, command.long())
-        affordances = self.affordance_head(obs)
-        primitive_logits = self.primitive_head(obs)
-        control_in, aux_attention = self.fusion.auxiliary(obs, affordances, primitive_logits)
-        return {
-            "controls": self.control_head(control_in),
-            "affordances": affordances,
-            "primitive_logits": primitive_logits,
-            "attention": {**obs_attention, **aux_attention},
+        obs, obs_attention = self.fusion.observe(feature, scaled_speed, command.long(), **extra)
+        out: dict[str, Any] = {
+            "affordances": self.affordance_head(obs),
+            "primitive_logits": self.primitive_head(obs),
         }
+        if self.presence_head is not None:
+            out["presence_logits"] = self.presence_head(obs)
+        if self.speed_head is not None:
+            out["speed"] = self.speed_head(feature).squeeze(1)
+        query, primitive_logits = self._aux_inputs(out, aux_override or {})
+        control_in, aux_attention = self.fusion.auxiliary(obs, query, primitive_logits, **extra)
+        out["controls"] = self.control_head(control_in)
+        out["attention"] = {**obs_attention, **aux_attention}
+        return out
+
+    def _aux_inputs(
+        self, out: Mapping[str, torch.Tensor], override: Mapping[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The affordance query and primitive logits that feed the auxiliary-task fusion."""
+        values = override.get("affordances", out["affordances"])
+        if "primitives" in override:
+            primitive_logits = torch.logit(override["primitives"].float().clamp(_EPS, 1 - _EPS))
+        else:
+            primitive_logits = out["primitive_logits"]
+        if self.presence_head is None:
+            return values, primitive_logits
+        presence = override.get("presence", torch.sigmoid(out["presence_logits"])).to(values.dtype)
+        return torch.cat([values * presence, presence], dim=1), primitive_logits
+
+
+def _entry_class(entry: Any) -> Any:
+    """The class a registry entry builds: the entry itself, or a factory's return annotation (or None)."""
+    if isinstance(entry, type):
+        return entry
+    try:
+        return typing.get_type_hints(entry).get("return")
+    except (NameError, TypeError):
+        return None
+
+
+def _active_heads(cfg: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
+    """The model's head configs (:data:`DEFAULT_HEADS` when none are named); ``null`` entries drop a head."""
+    heads = cfg.get("heads") or DEFAULT_HEADS
+    return {name: head for name, head in heads.items() if head}
 
 
 def check_model_config(cfg: Mapping[str, Any]) -> None:
@@ -100,14 +181,28 @@ def check_model_config(cfg: Mapping[str, Any]) -> None:
 
     Raises:
         RegistryError: an unknown encoder, fusion or head name (listing the valid ones).
-        ValueError: a history below 1, or an encoder ``in_channels`` that is not 3 * history.
+        ValueError: a history below 1, an encoder ``in_channels`` that is not 3 * history, a spatial
+            fusion with an encoder that has no spatial map, or a required head set to null.
     """
     history = int(cfg["history"])
     if history < 1:
         raise ValueError(f"model history must be >= 1 frame, got {history}")
-    ENCODERS.get(cfg["encoder"]["type"])
-    FUSIONS.get(cfg["fusion"]["type"])
-    for head in (cfg.get("heads") or DEFAULT_HEADS).values():
+    encoder = _entry_class(ENCODERS.get(cfg["encoder"]["type"]))
+    fusion = _entry_class(FUSIONS.get(cfg["fusion"]["type"]))
+    if (
+        getattr(fusion, "uses_spatial", False)
+        and encoder is not None
+        and not hasattr(encoder, "forward_spatial")
+    ):
+        raise ValueError(
+            f"fusion={cfg['fusion']['type']} attends over the encoder's spatial map, but "
+            f"encoder={cfg['encoder']['type']} has no forward_spatial(); pick another encoder or fusion"
+        )
+    heads = _active_heads(cfg)
+    for name in ("affordances", "primitives", "controls"):
+        if name not in heads:
+            raise ValueError(f"model.heads.{name} is required; only presence and speed can be null")
+    for head in heads.values():
         HEADS.get(head["type"])
     declared = cfg["encoder"].get("in_channels")
     if declared is not None and int(declared) != 3 * history:
@@ -122,8 +217,10 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
 
     Args:
         cfg: ``history`` (frames per window), ``encoder`` and ``fusion`` (``{"type": name, ...}``),
-            optional ``heads`` (``affordances``/``primitives``/``controls`` -> ``{"type": ...}``,
-            default :data:`DEFAULT_HEADS`), ``feature_dim`` (default 512), ``channels_last``.
+            optional ``heads`` (``affordances``/``primitives``/``controls`` and the optional
+            ``presence``/``speed`` -> ``{"type": ...}`` or null, default :data:`DEFAULT_HEADS`),
+            ``feature_dim`` (default 512), ``channels_last``. A saved config without ``presence`` /
+            ``speed`` (an older checkpoint) builds the network it was trained with.
 
     Returns:
         An :class:`MTLfDNet`; its output contract is :meth:`MTLfDNet.forward`.
@@ -133,23 +230,44 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
     encoder_cfg = {k: v for k, v in cfg["encoder"].items() if k != "in_channels"}
     encoder = ENCODERS.build(encoder_cfg, in_channels=3 * history)
     feature_dim = int(cfg.get("feature_dim", 512))
+    heads_cfg = _active_heads(cfg)
+    n_aff = len(names.AFFORDANCES)
+    fusion_extra = {}
+    if getattr(_entry_class(FUSIONS.get(cfg["fusion"]["type"])), "uses_spatial", False):
+        fusion_extra["spatial_dim"] = int(encoder.spatial_dim)
     fusion = FUSIONS.build(
         cfg["fusion"],
         feature_dim=feature_dim,
         num_commands=len(names.COMMANDS),
-        num_affordances=len(names.AFFORDANCES),
+        num_affordances=2 * n_aff if "presence" in heads_cfg else n_aff,
         num_primitives=len(names.PRIMITIVES),
+        **fusion_extra,
     )
-    heads_cfg = cfg.get("heads") or DEFAULT_HEADS
+    sizes = {
+        "affordances": (fusion.obs_dim, n_aff),
+        "presence": (fusion.obs_dim, n_aff),
+        "primitives": (fusion.obs_dim, len(names.PRIMITIVES)),
+        "controls": (fusion.control_dim, len(names.CONTROLS)),
+        "speed": (feature_dim, 1),
+    }
+    unknown = set(heads_cfg) - set(sizes)
+    if unknown:
+        raise ValueError(f"unknown model.heads {sorted(unknown)}; valid: {', '.join(sizes)}")
     heads = {
-        "affordances": HEADS.build(
-            heads_cfg["affordances"], in_dim=fusion.obs_dim, out_dim=len(names.AFFORDANCES)
-        ),
-        "primitives": HEADS.build(
-            heads_cfg["primitives"], in_dim=fusion.obs_dim, out_dim=len(names.PRIMITIVES)
-        ),
-        "controls": HEADS.build(
-            heads_cfg["controls"], in_dim=fusion.control_dim, out_dim=len(names.CONTROLS)
-        ),
+        name: HEADS.build(head, in_dim=sizes[name][0], out_dim=sizes[name][1])
+        for name, head in heads_cfg.items()
     }
     return MTLfDNet(encoder, fusion, heads, feature_dim, bool(cfg.get("channels_last", False)))
+
+
+def count_parameters(net: nn.Module) -> dict[str, int]:
+    """Trainable parameters of an :class:`MTLfDNet` by part (``encoder``, ``project``, ``fusion``,
+    ``heads``) and in ``total``, to compare variants at equal capacity."""
+
+    def count(module: nn.Module | None) -> int:
+        return 0 if module is None else sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+    parts = {"encoder": count(net.encoder), "project": count(net.project), "fusion": count(net.fusion)}
+    parts["heads"] = count(net) - sum(parts.values())
+    parts["total"] = count(net)
+    return parts

@@ -2,6 +2,15 @@
 
 Every encoder is built as ``ENCODERS.build({"type": name, ...}, in_channels=3 * history)`` and exposes
 ``in_channels`` and ``out_dim``, so the fusion block can size itself without running a forward pass.
+
+Optionally, an encoder also exposes its spatial feature map, which spatial fusions
+(``fusion=spatial_attention``) attend over:
+
+* ``spatial_dim`` (int): channels C of the map;
+* ``forward_spatial(x)``: (B, in_channels, H, W) -> (B, C, h, w), the map before global pooling, such
+  that ``forward(x) == forward_spatial(x).mean((2, 3))``.
+
+Encoders without them (plugins written before) keep working with every non-spatial fusion.
 """
 
 from mtlfd.models.encoders import resnet, small_cnn

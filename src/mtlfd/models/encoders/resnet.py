@@ -49,6 +49,7 @@ class ResNetEncoder(nn.Module):
         net = _ARCHS[depth](weights=None)
         net.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
         self.out_dim: int = net.fc.in_features
+        self.spatial_dim: int = self.out_dim  # layer4 channels: 512 (18, 34) or 2048 (50)
         net.fc = nn.Identity()
         self.in_channels = in_channels
         self.net = net
@@ -72,9 +73,15 @@ class ResNetEncoder(nn.Module):
             state["conv1.weight"] = inflate_stem(state["conv1.weight"], self.in_channels)
         self.net.load_state_dict(state, strict=False)
 
+    def forward_spatial(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, in_channels, H, W) -> (B, spatial_dim, H/32, W/32): layer4's map, before pooling."""
+        net = self.net
+        x = net.maxpool(net.relu(net.bn1(net.conv1(x))))
+        return net.layer4(net.layer3(net.layer2(net.layer1(x))))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, in_channels, H, W) -> (B, out_dim) globally pooled features."""
-        return self.net(x)
+        return self.forward_spatial(x).mean((2, 3))
 
 
 @ENCODERS.register("resnet18")

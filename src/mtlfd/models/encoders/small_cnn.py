@@ -14,6 +14,8 @@ from mtlfd.registries import ENCODERS
 class SmallCNN(nn.Module):
     """Five stride-2 3x3 conv + BatchNorm + ReLU blocks, then global average pooling.
 
+    ``forward_spatial`` returns the last block's map before pooling (for spatial fusions).
+
     Args:
         in_channels: input channels, 3 per stacked RGB frame.
         channels: output channels of the five conv layers; the last one is ``out_dim``.
@@ -30,10 +32,14 @@ class SmallCNN(nn.Module):
             layers.append(nn.ReLU(inplace=True))
             prev = width
         self.features = nn.Sequential(*layers)
-        self.pool = nn.AdaptiveAvgPool2d(1)
         self.in_channels = in_channels
         self.out_dim: int = prev
+        self.spatial_dim: int = prev
+
+    def forward_spatial(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, in_channels, H, W) -> (B, spatial_dim, ~H/32, ~W/32): the last conv block's map."""
+        return self.features(x)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, in_channels, H, W) -> (B, out_dim)."""
-        return self.pool(self.features(x)).flatten(1)
+        """(B, in_channels, H, W) -> (B, out_dim), the map globally average-pooled."""
+        return self.features(x).mean((2, 3))

@@ -4,7 +4,7 @@ A fusion block implements the two joints of the paper's network (sec. 3.3) — s
 :class:`mtlfd.models.fusion.base.Fusion` for the contract.
 """
 
-from mtlfd.models.fusion import attention, concat
+from mtlfd.models.fusion import attention, concat, spatial
 from mtlfd.models.fusion.base import Fusion
 
-__all__ = ["Fusion", "attention", "concat"]
+__all__ = ["Fusion", "attention", "concat", "spatial"]

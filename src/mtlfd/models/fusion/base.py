@@ -15,16 +15,24 @@ class Fusion(nn.Module):
 
     * :meth:`observe` — image feature (B, F), speed (B, 1) in units of ``names.SPEED_CAP_MS`` and
       command (B,) int -> observation feature (B, obs_dim), which feeds the auxiliary heads.
-    * :meth:`auxiliary` — observation feature, predicted affordances (B, 13, normalised) and primitive
-      logits (B, 8) -> control feature (B, control_dim), which feeds the control head.
+    * :meth:`auxiliary` — observation feature, the affordance query (B, num_affordances) and primitive
+      logits (B, 8) -> control feature (B, control_dim), which feeds the control head. The affordance
+      query is the 13 normalised predicted values, or, when the network has presence heads, 26 values:
+      ``[values * presence, presence]`` (presence probabilities in [0, 1]); ``num_affordances`` is its width.
 
     Each returns ``(feature, weights)``; ``weights`` maps a query name (``speed``, ``command``,
-    ``affordances``, ``primitives``) to its (B, K) attention over K feature slots, and is empty for
-    blocks that do not attend (``concat``).
+    ``affordances``, ``primitives``) to its attention weights, summing to 1 per sample: (B, K) over K
+    feature slots (``attention``) or (B, h, w) over the encoder's spatial grid (``spatial_attention``).
+    It is empty for blocks that do not attend (``concat``).
+
+    A block that sets ``uses_spatial = True`` is also built with ``spatial_dim`` (the encoder's map
+    channels) and its two stages get the keyword ``spatial``: the encoder map (B, spatial_dim, h, w).
     """
 
     obs_dim: int
     control_dim: int
+    #: True: built with ``spatial_dim``; ``observe`` / ``auxiliary`` also receive ``spatial=`` the map.
+    uses_spatial: bool = False
 
     def observe(
         self, feature: torch.Tensor, speed: torch.Tensor, command: torch.Tensor
