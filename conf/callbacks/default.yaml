@@ -19,3 +19,5 @@ lr_monitor:
   logging_interval: step
 resumable_metrics:  # keeps metrics.csv exact across kill + resume
   _target_: mtlfd.training.callbacks.ResumableMetrics
+stop_on_non_finite:  # first NaN/inf loss or gradient: stop, naming the batch's episodes and frames
+  _target_: mtlfd.training.callbacks.StopOnNonFinite

@@ -52,6 +52,41 @@ class DatasetError(RuntimeError):
     """A dataset that cannot be read (missing, empty, corrupt, wrong version); the message names the file."""
 
 
+class NonFiniteError(DatasetError, ValueError):
+    """A NaN or infinite value in an episode's arrays; the message names the episode, array and frame."""
+
+
+def non_finite_frames(values: np.ndarray) -> np.ndarray:
+    """Indices (along the first, time axis) of the frames of ``values`` holding a NaN or an infinity.
+
+    Integer and boolean arrays are finite by construction, so only float arrays are scanned.
+    """
+    values = np.asarray(values)
+    if values.dtype.kind not in "fc" or values.size == 0:
+        return np.zeros(0, np.int64)
+    bad = ~np.isfinite(values.reshape(len(values), -1) if values.ndim > 1 else values[:, None])
+    return np.flatnonzero(bad.any(axis=1))
+
+
+def describe_frames(frames: np.ndarray, limit: int = 5) -> str:
+    """``"frame 17"`` / ``"frames 3, 4, 9 (+12 more)"`` for a message."""
+    shown = ", ".join(str(int(f)) for f in frames[:limit])
+    more = f" (+{len(frames) - limit} more)" if len(frames) > limit else ""
+    return f"frame{'s' if len(frames) > 1 else ''} {shown}{more}"
+
+
+def check_finite(arrays: Mapping[str, np.ndarray], where: str) -> None:
+    """Raises :class:`NonFiniteError` naming ``where``, the array and the frames of any NaN / infinity."""
+    for key, values in arrays.items():
+        frames = non_finite_frames(values)
+        if len(frames):
+            first = np.asarray(values)[frames[0]]
+            value = first if np.ndim(first) == 0 else first[~np.isfinite(first)].flat[0]
+            raise NonFiniteError(
+                f"{where}: array '{key}' holds a non-finite value ({value}) at {describe_frames(frames)}"
+            )
+
+
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
@@ -168,10 +203,14 @@ def write_episode(
 
     Raises:
         ValueError: if ``arrays`` do not match the schema (checked before anything is written).
+        NonFiniteError: if any float array holds a NaN or an infinity (a label the network would
+            silently learn from), naming the episode, the array and the frames; nothing is written.
     """
     root = Path(root)
     length = validate_episode(arrays)
     name = episode_name(index)
+    seed = f", seed {attrs['seed']}" if "seed" in attrs else ""
+    check_finite(arrays, f"refusing to write episode {name}{seed} to {root}")
     final = root / EPISODES / name
     tmp = root / PARTIAL / f"{name}.{uuid.uuid4().hex[:8]}"
     group = zarr.open_group(tmp, mode="w", attributes={**attrs, "frames": length})

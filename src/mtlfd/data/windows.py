@@ -19,8 +19,15 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from mtlfd.data.schema import TRAINING_KEYS
-from mtlfd.data.store import DatasetError, DemoStore
+from mtlfd.data.schema import TRAINING_KEYS, episode_name
+from mtlfd.data.store import (
+    EPISODES,
+    DatasetError,
+    DemoStore,
+    NonFiniteError,
+    describe_frames,
+    non_finite_frames,
+)
 
 #: Per-frame label arrays of a batch and the dtype they are served in.
 LABEL_DTYPES: dict[str, torch.dtype] = {
@@ -31,6 +38,11 @@ LABEL_DTYPES: dict[str, torch.dtype] = {
     "affordance_mask": torch.bool,
     "primitives": torch.float32,
 }
+
+#: Where each window's current frame comes from, served with every batch as int64 (B,): the episode
+#: index in the store (``ep_000042`` -> 42) and the frame within that episode. Training names them
+#: when it meets a non-finite loss (:class:`mtlfd.training.callbacks.StopOnNonFinite`).
+ID_KEYS: tuple[str, ...] = ("episode_index", "frame_index")
 
 
 def split_segments(starts: np.ndarray, val_fraction: float) -> tuple[list[range], list[range]]:
@@ -73,6 +85,8 @@ class WindowDataset(Dataset):
         labels: per-frame label arrays of length N.
         ends: current-frame indices of the windows (from :func:`window_ends`).
         history: frames per window.
+        ids: per-frame arrays of :data:`ID_KEYS` (length N), served with each batch; ``None``
+            serves none.
     """
 
     def __init__(
@@ -81,8 +95,10 @@ class WindowDataset(Dataset):
         labels: Mapping[str, np.ndarray],
         ends: np.ndarray,
         history: int,
+        ids: Mapping[str, np.ndarray] | None = None,
     ) -> None:
         self.frames, self.labels, self.ends, self.history = frames, dict(labels), ends, history
+        self.ids = dict(ids or {})
         self._offsets = np.arange(-history + 1, 1, dtype=np.int64)
 
     def __len__(self) -> int:
@@ -94,6 +110,8 @@ class WindowDataset(Dataset):
         batch = {"frames": torch.from_numpy(self.frames[ends[:, None] + self._offsets])}
         for key, dtype in LABEL_DTYPES.items():
             batch[key] = torch.from_numpy(np.ascontiguousarray(self.labels[key][ends])).to(dtype)
+        for key, values in self.ids.items():
+            batch[key] = torch.from_numpy(values[ends])
         return batch
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
@@ -125,6 +143,31 @@ class ZarrFrames:
         return np.stack(out)
 
 
+def frame_ids(episodes: Sequence[int], starts: np.ndarray) -> dict[str, np.ndarray]:
+    """The :data:`ID_KEYS` arrays of episodes laid back to back (``starts`` as from ``DemoStore.load``)."""
+    lengths = np.diff(starts)
+    episode = np.repeat(np.asarray(episodes, np.int64), lengths)
+    frame = np.arange(int(starts[-1]), dtype=np.int64) - np.repeat(starts[:-1], lengths)
+    return {"episode_index": episode, "frame_index": frame}
+
+
+def check_labels_finite(labels: Mapping[str, np.ndarray], ids: Mapping[str, np.ndarray], path: str) -> None:
+    """Raises :class:`NonFiniteError` for the first label array holding a NaN or an infinity.
+
+    The message names the episode folder, the array and its frames, so the damage can be found
+    (``mtlfd-dataset verify`` lists all of it) instead of being learnt as a ``nan`` loss.
+    """
+    for key, values in labels.items():
+        bad = non_finite_frames(values)
+        if len(bad):
+            episode = int(ids["episode_index"][bad[0]])
+            frames = ids["frame_index"][bad[ids["episode_index"][bad] == episode]]
+            raise NonFiniteError(
+                f"{path}/{EPISODES}/{episode_name(episode)}: array '{key}' holds non-finite values at "
+                f"{describe_frames(frames)}; run mtlfd-dataset verify {path} to list every damaged file"
+            )
+
+
 def load_windows(
     path: str, history: int, val_fraction: float, memory_budget_gb: float
 ) -> tuple[WindowDataset, WindowDataset, DemoStore]:
@@ -132,9 +175,12 @@ def load_windows(
 
     Raises:
         DatasetError: if the dataset is unreadable, or too short for one window of ``history`` frames.
+        NonFiniteError: if a label holds a NaN or an infinity, naming the episode and the array.
     """
     store = DemoStore(path)
     labels, starts = store.load([k for k in TRAINING_KEYS if k != "rgb"])
+    ids = frame_ids(list(store.episodes), starts)
+    check_labels_finite(labels, ids, path)
     height, width = store.image_shape()
     frame_bytes = int(starts[-1]) * height * width * 3
     frames: np.ndarray | ZarrFrames
@@ -151,7 +197,7 @@ def load_windows(
             f"{path}: val_fraction={val_fraction} holds out fewer than history={history} frames; raise it"
         )
     return (
-        WindowDataset(frames, labels, train_ends, history),
-        WindowDataset(frames, labels, val_ends, history),
+        WindowDataset(frames, labels, train_ends, history, ids),
+        WindowDataset(frames, labels, val_ends, history, ids),
         store,
     )
