@@ -35,6 +35,7 @@ model:
   channels_last: false  # true on GPUs for faster convolutions
   heads:
     affordances: {type: mlp, hidden: [256], dropout: 0.0}
+    presence: {type: mlp, hidden: [256], dropout: 0.0}  # is each affordance's object there (null: off)
     primitives: {type: mlp, hidden: [256], dropout: 0.0}
     controls: {type: control, hidden: [256], dropout: 0.0}
 

@@ -10,17 +10,42 @@ from mtlfd import names
 from mtlfd.models import build_network
 from mtlfd.registries import AUX_PRESETS
 from mtlfd.registry import RegistryError
-from mtlfd.training.losses import LossWeights, build_weights, masked_affordance_mse, mtlfd_loss
+from mtlfd.training.losses import (
+    LossWeights,
+    build_weights,
+    l2_parameters,
+    l2_penalty,
+    masked_affordance_mse,
+    mtlfd_loss,
+)
 
 torch.set_num_threads(1)
 
 
 @pytest.mark.parametrize(
-    ("preset", "alpha", "beta"),
-    [("full", 0.1, 0.2), ("none", 0.0, 0.0), ("affordances", 0.1, 0.0), ("primitives", 0.0, 0.2)],
+    ("preset", "alpha", "beta", "presence"),
+    [
+        ("full", 0.1, 0.2, 0.1),
+        ("none", 0.0, 0.0, 0.0),
+        ("affordances", 0.1, 0.0, 0.1),
+        ("primitives", 0.0, 0.2, 0.0),
+    ],
 )
-def test_presets(preset: str, alpha: float, beta: float) -> None:
-    assert build_weights(preset) == LossWeights(alpha, beta, 1e-5)
+def test_presets(preset: str, alpha: float, beta: float, presence: float) -> None:
+    assert build_weights(preset) == LossWeights(alpha, beta, 1e-5, presence, speed=0.0, l2="all")
+    assert build_weights({"type": preset, "speed": 0.05}).speed == 0.05  # the speed head's switch
+
+
+def test_l2_weights_mode_skips_biases_and_norms() -> None:
+    net = build_network({"history": 6, "encoder": {"type": "small_cnn"}, "fusion": {"type": "attention"}})
+    every, weights = l2_parameters(net, "all"), l2_parameters(net, "weights")
+    assert len(weights) < len(every) and all(p.dim() >= 2 for p in weights)
+    bn = net.encoder.features[1]
+    assert not any(p is bn.weight or p is bn.bias for p in weights)
+    assert any(p is net.encoder.features[0].weight for p in weights)
+    assert l2_penalty(weights) < l2_penalty(every)
+    with pytest.raises(ValueError, match=r"aux\.l2='norms' is not one of all, weights"):
+        build_weights({"type": "full", "l2": "norms"})
 
 
 def test_total_is_the_weighted_sum_of_the_terms() -> None:
@@ -34,7 +59,9 @@ def test_total_is_the_weighted_sum_of_the_terms() -> None:
         w = build_weights(preset)
         t = mtlfd_loss(out, batch, w, net.parameters())
         expected = t["control"] + w.alpha * t["affordances"] + w.beta * t["primitives"] + w.gamma * t["l2"]
+        expected = expected + w.presence * t["presence"]
         torch.testing.assert_close(t["loss"], expected)
+        assert "speed" not in t  # no speed head in this network
     none = mtlfd_loss(out, batch, build_weights("none"), net.parameters())
     none["loss"].backward()
     # with alpha = beta = 0 the auxiliary heads' last layers get gradient only through the control path
@@ -51,6 +78,32 @@ def test_zero_weights_remove_the_auxiliary_gradients() -> None:
     mtlfd_loss(out, batch, LossWeights(0.0, 0.0, 0.0))["loss"].backward()
     assert out["affordances"].grad is None and out["primitive_logits"].grad is None
     assert out["controls"].grad.abs().sum() > 0
+
+
+def test_presence_and_speed_terms_have_known_values() -> None:
+    batch = synthetic_batch(batch=2)
+    batch["affordance_mask"][:] = False
+    batch["affordance_mask"][:, 0] = True
+    batch["speed"] = torch.tensor([10.0, 0.0])
+    logits = torch.full((2, 13), -20.0)
+    logits[:, 0] = 20.0  # confident and right everywhere
+    out = {
+        "controls": batch["controls"].clone(),
+        "affordances": torch.zeros(2, 13),
+        "primitive_logits": torch.zeros(2, 8),
+        "presence_logits": logits.requires_grad_(),
+        "speed": torch.tensor([0.5, 0.5], requires_grad=True),  # 10 m/s in units of 20 m/s
+    }
+    t = mtlfd_loss(out, batch, LossWeights(0.0, 0.0, 0.0, presence=1.0, speed=2.0))
+    assert t["presence"] < 1e-6
+    torch.testing.assert_close(t["speed"], torch.tensor(0.125))  # (0 + 0.5^2) / 2
+    torch.testing.assert_close(t["loss"], t["control"] + t["presence"] + 2.0 * t["speed"])
+    t["loss"].backward()
+    assert out["speed"].grad.abs().sum() > 0
+    # weight 0: reported for the curves, but no gradient
+    out["speed"].grad = None
+    mtlfd_loss(out, batch, LossWeights(0.0, 0.0, 0.0, presence=1.0))["loss"].backward()
+    assert out["speed"].grad is None
 
 
 def test_affordance_loss_uses_only_valid_entries_in_normalised_units() -> None:

@@ -10,8 +10,9 @@ import torch
 from fixtures_training import SyntheticDataModule, synthetic_batch
 
 from mtlfd import names
+from mtlfd.training.losses import build_weights
 from mtlfd.training.metrics import Figure3Metrics
-from mtlfd.training.module import MTLfDModule
+from mtlfd.training.module import MTLfDModule, resolve_heads
 
 torch.set_num_threads(1)
 
@@ -23,10 +24,17 @@ MODEL = {
 }
 
 
-def _fit(tmp_path, precision: str = "32-true", scheduler: dict | None = None, steps: int = 4) -> pl.Trainer:
+def _fit(
+    tmp_path,
+    precision: str = "32-true",
+    scheduler: dict | None = None,
+    steps: int = 4,
+    model: dict | None = None,
+    loss: dict | None = None,
+) -> pl.Trainer:
     module = MTLfDModule(
-        MODEL,
-        {"type": "full"},
+        model or MODEL,
+        loss or {"type": "full"},
         {"lr": 1e-3, "scheduler": scheduler or {"type": "none"}},
         {"history": 6, "height": 36, "width": 64, "camera": {"fov_deg": 100.0}},
     )
@@ -108,3 +116,46 @@ def test_figure3_metrics_on_known_values() -> None:
     assert m["primitive_accuracy"] == pytest.approx(0.5)  # sample 0 misses speed_up
     assert m["primitive_accuracy_speed_up"] == pytest.approx(0.5)
     assert m["primitive_accuracy_halt"] == pytest.approx(1.0)
+
+
+def test_speed_head_is_switched_by_its_loss_weight(tmp_path) -> None:
+    """aux.speed > 0 alone builds the speed head; the checkpoint rebuilds it; presence is logged."""
+    trainer = _fit(tmp_path, loss={"type": "full", "speed": 0.05, "l2": "weights"}, steps=2)
+    module = trainer.lightning_module
+    assert module.net.speed_head is not None and module.hparams["model"]["heads"]["speed"]["type"] == "mlp"
+    metrics = trainer.callback_metrics
+    for key in ("val/speed_mae", "val/presence_accuracy", "val/primitive_f1", "val/primitive_chance_exact"):
+        assert math.isfinite(float(metrics[key])), key
+    path = tmp_path / "speed.ckpt"
+    trainer.save_checkpoint(path)
+    assert MTLfDModule.load_from_checkpoint(path, map_location="cpu").net.speed_head is not None
+    assert MTLfDModule(MODEL, {"type": "full"}).net.speed_head is None  # off by default
+    with pytest.raises(ValueError, match=r"model\.heads\.speed is set but aux\.speed=0"):
+        resolve_heads({**MODEL, "heads": {"speed": {"type": "mlp"}}}, build_weights("full"))
+
+
+def test_checkpoint_without_presence_heads_still_loads(tmp_path) -> None:
+    heads = {"affordances": {"type": "mlp"}, "primitives": {"type": "mlp"}, "controls": {"type": "control"}}
+    trainer = _fit(tmp_path, model={**MODEL, "heads": heads}, steps=2)
+    path = tmp_path / "old.ckpt"
+    trainer.save_checkpoint(path)
+    reloaded = MTLfDModule.load_from_checkpoint(path, map_location="cpu")
+    assert reloaded.net.presence_head is None
+    assert "val/presence_accuracy" not in trainer.callback_metrics
+
+
+def test_primitive_f1_and_chance_on_known_values() -> None:
+    metrics = Figure3Metrics()
+    batch = synthetic_batch(batch=4)
+    batch["primitives"] = torch.zeros(4, 8)
+    batch["primitives"][:3, 0] = 1.0  # do_nothing on 3 of 4 samples, nothing else ever
+    logits = torch.full((4, 8), -1.0)
+    logits[:2, 0] = 1.0  # 2 true positives, 1 false negative
+    outputs = {"controls": batch["controls"], "affordances": torch.zeros(4, 13), "primitive_logits": logits}
+    metrics.update(outputs, batch)
+    m = metrics.compute()
+    # do_nothing F1 = 2*2 / (2 + 3) = 0.8; the 7 labels never present nor predicted score 1
+    assert m["primitive_f1"] == pytest.approx((0.8 + 7) / 8)
+    assert m["primitive_chance_exact"] == pytest.approx(0.75)  # the vector "do_nothing only"
+    assert m["primitive_chance_label_accuracy"] == pytest.approx((0.75 + 7) / 8)
+    assert m["primitive_label_accuracy"] == pytest.approx((0.75 + 7) / 8)

@@ -1,12 +1,20 @@
-"""The MT-LfD objective (paper eq. 3) and its weight presets (``AUX_PRESETS``).
+"""The MT-LfD objective (paper eq. 3, plus two terms of ours) and its weight presets (``AUX_PRESETS``).
 
-``L = MSE(controls) + alpha * MSE(affordances) + beta * BCE(primitives) + gamma * ||theta||^2``
+``L = MSE(controls) + alpha * MSE(affordances) + beta * BCE(primitives) + gamma * ||theta||^2
++ presence * BCE(presence, affordance_mask) + speed * MSE(speed)``
 
 Affordances are compared in normalised units (raw / ``names.affordance_scales()``) so metres and m/s
 weigh alike, and only where the dataset's validity mask says something is there: "no vehicle ahead"
-carries no distance to regress. Presets (the ``aux=`` config group) name the paper's ablations:
-``full`` (alpha=0.1, beta=0.2, gamma=1e-5), ``none`` (alpha=beta=0, "no auxiliary guidance"),
-``affordances`` and ``primitives`` (one auxiliary task each).
+carries no distance to regress. The presence heads learn that mask itself (BCE), so the control path
+can tell an absent object from a present one. The speed term is CILRS's speed prediction from the
+image feature (in units of ``names.SPEED_CAP_MS``), off (0) in every preset: ``aux.speed=0.05`` turns
+it on and builds the head. Presets (the ``aux=`` config group) name the paper's ablations: ``full``
+(alpha=0.1, beta=0.2, gamma=1e-5, presence=0.1), ``none`` (alpha=beta=presence=0, "no auxiliary
+guidance"), ``affordances`` and ``primitives`` (one auxiliary task each).
+
+The L2 term (``l2``): ``all`` squares every trainable parameter (eq. 3 read literally, what the
+presets use); ``weights`` skips biases and normalisation scales / shifts (every parameter with fewer
+than 2 dimensions), the reading common in weight-decay practice.
 """
 
 from __future__ import annotations
@@ -17,56 +25,84 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from mtlfd import names
 from mtlfd.registries import AUX_PRESETS
 
 #: The paper's weights (sec. 5).
 PAPER_ALPHA, PAPER_BETA, PAPER_GAMMA = 0.1, 0.2, 1e-5
+#: Presence BCE weight of the presets that supervise affordances (alpha's value: the same task).
+PRESENCE = 0.1
+#: Which parameters the L2 term squares (``LossWeights.l2``).
+L2_MODES: tuple[str, ...] = ("all", "weights")
 
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Weights of the auxiliary terms of eq. 3; all must be >= 0.
+    """Weights of the auxiliary terms of eq. 3 and ours; all must be >= 0.
 
     Attributes:
         alpha: affordance regression weight.
         beta: primitive classification weight.
-        gamma: L2 weight on all trainable parameters.
+        gamma: L2 weight.
+        presence: presence BCE weight (used when the network has presence heads).
+        speed: speed-prediction MSE weight; > 0 builds the speed head (see ``mtlfd.models.mtlfd``).
+        l2: which parameters the L2 term squares, one of :data:`L2_MODES`.
     """
 
     alpha: float = PAPER_ALPHA
     beta: float = PAPER_BETA
     gamma: float = PAPER_GAMMA
+    presence: float = 0.0
+    speed: float = 0.0
+    l2: str = "all"
 
     def __post_init__(self) -> None:
         for key, value in asdict(self).items():
-            if not value >= 0:  # also rejects NaN
+            if key != "l2" and not value >= 0:  # also rejects NaN
                 raise ValueError(f"loss weight {key}={value} must be >= 0")
+        if self.l2 not in L2_MODES:
+            raise ValueError(f"aux.l2={self.l2!r} is not one of {', '.join(L2_MODES)}")
 
 
 @AUX_PRESETS.register("full")
-def full(alpha: float = PAPER_ALPHA, beta: float = PAPER_BETA, gamma: float = PAPER_GAMMA) -> LossWeights:
-    """Both auxiliary tasks, the paper's MT-LfD weights."""
-    return LossWeights(alpha, beta, gamma)
+def full(
+    alpha: float = PAPER_ALPHA,
+    beta: float = PAPER_BETA,
+    gamma: float = PAPER_GAMMA,
+    presence: float = PRESENCE,
+    speed: float = 0.0,
+    l2: str = "all",
+) -> LossWeights:
+    """Both auxiliary tasks, the paper's MT-LfD weights, and the presence heads."""
+    return LossWeights(alpha, beta, gamma, presence, speed, l2)
 
 
 @AUX_PRESETS.register("none")
-def none(gamma: float = PAPER_GAMMA) -> LossWeights:
-    """No auxiliary guidance (alpha = beta = 0): the paper's single-task baseline."""
-    return LossWeights(0.0, 0.0, gamma)
+def none(gamma: float = PAPER_GAMMA, speed: float = 0.0, l2: str = "all") -> LossWeights:
+    """No auxiliary guidance (alpha = beta = presence = 0): the paper's single-task baseline."""
+    return LossWeights(0.0, 0.0, gamma, 0.0, speed, l2)
 
 
 @AUX_PRESETS.register("affordances")
-def affordances(alpha: float = PAPER_ALPHA, gamma: float = PAPER_GAMMA) -> LossWeights:
-    """Affordance supervision only (beta = 0)."""
-    return LossWeights(alpha, 0.0, gamma)
+def affordances(
+    alpha: float = PAPER_ALPHA,
+    gamma: float = PAPER_GAMMA,
+    presence: float = PRESENCE,
+    speed: float = 0.0,
+    l2: str = "all",
+) -> LossWeights:
+    """Affordance (and presence) supervision only (beta = 0)."""
+    return LossWeights(alpha, 0.0, gamma, presence, speed, l2)
 
 
 @AUX_PRESETS.register("primitives")
-def primitives(beta: float = PAPER_BETA, gamma: float = PAPER_GAMMA) -> LossWeights:
-    """Primitive supervision only (alpha = 0)."""
-    return LossWeights(0.0, beta, gamma)
+def primitives(
+    beta: float = PAPER_BETA, gamma: float = PAPER_GAMMA, speed: float = 0.0, l2: str = "all"
+) -> LossWeights:
+    """Primitive supervision only (alpha = presence = 0)."""
+    return LossWeights(0.0, beta, gamma, 0.0, speed, l2)
 
 
 def build_weights(cfg: Mapping[str, Any] | str) -> LossWeights:
@@ -91,6 +127,18 @@ def masked_affordance_mse(pred: torch.Tensor, raw_target: torch.Tensor, mask: to
     return (err * valid).sum() / valid.sum().clamp(min=1.0)
 
 
+def l2_parameters(module: nn.Module, mode: str = "all") -> list[torch.Tensor]:
+    """The trainable parameters the L2 term squares: ``all``, or ``weights`` (those with >= 2
+    dimensions, i.e. without biases and normalisation scales / shifts).
+
+    Raises:
+        ValueError: a mode not in :data:`L2_MODES`.
+    """
+    if mode not in L2_MODES:
+        raise ValueError(f"aux.l2={mode!r} is not one of {', '.join(L2_MODES)}")
+    return [p for p in module.parameters() if p.requires_grad and (mode == "all" or p.dim() >= 2)]
+
+
 def l2_penalty(params: Iterable[torch.Tensor]) -> torch.Tensor:
     """Sum of squared parameter values (the gamma term of eq. 3)."""
     norms = [p.float().pow(2).sum() for p in params if p.requires_grad]
@@ -107,29 +155,37 @@ def mtlfd_loss(
 
     Args:
         outputs: :meth:`mtlfd.models.MTLfDNet.forward` output.
-        batch: a training batch (``controls``, raw ``affordances``, ``affordance_mask``, ``primitives``).
-        weights: alpha, beta, gamma.
-        params: the parameters of the L2 term (skipped when gamma is 0).
+        batch: a training batch (``controls``, raw ``affordances``, ``affordance_mask``, ``primitives``,
+            ``speed`` in m/s).
+        weights: the term weights.
+        params: the parameters of the L2 term (skipped when gamma is 0), e.g. :func:`l2_parameters`.
 
     Returns:
         ``loss`` (the total to minimise) and its unweighted terms ``control``, ``affordances``,
-        ``primitives``, ``l2``. Terms with weight 0 are still reported (detached) for the curves.
+        ``primitives``, ``l2``, plus ``presence`` / ``speed`` when the network has those heads.
+        Terms with weight 0 are still reported (detached) for the curves.
     """
     control = F.mse_loss(outputs["controls"].float(), batch["controls"])
-    aff = masked_affordance_mse(outputs["affordances"], batch["affordances"], batch["affordance_mask"])
-    prim = F.binary_cross_entropy_with_logits(outputs["primitive_logits"].float(), batch["primitives"])
-    l2 = l2_penalty(params) if weights.gamma > 0 else control.new_zeros(())
-    total = control
-    if weights.alpha > 0:
-        total = total + weights.alpha * aff
-    if weights.beta > 0:
-        total = total + weights.beta * prim
-    if weights.gamma > 0:
-        total = total + weights.gamma * l2
-    return {
-        "loss": total,
-        "control": control.detach(),
-        "affordances": aff.detach(),
-        "primitives": prim.detach(),
-        "l2": l2.detach(),
+    terms = {
+        "affordances": (
+            weights.alpha,
+            masked_affordance_mse(outputs["affordances"], batch["affordances"], batch["affordance_mask"]),
+        ),
+        "primitives": (
+            weights.beta,
+            F.binary_cross_entropy_with_logits(outputs["primitive_logits"].float(), batch["primitives"]),
+        ),
+        "l2": (weights.gamma, l2_penalty(params) if weights.gamma > 0 else control.new_zeros(())),
     }
+    if "presence_logits" in outputs:
+        target = batch["affordance_mask"].float()
+        bce = F.binary_cross_entropy_with_logits(outputs["presence_logits"].float(), target)
+        terms["presence"] = (weights.presence, bce)
+    if "speed" in outputs:
+        mse = F.mse_loss(outputs["speed"].float(), batch["speed"].float() / names.SPEED_CAP_MS)
+        terms["speed"] = (weights.speed, mse)
+    total = control
+    for weight, term in terms.values():
+        if weight > 0:
+            total = total + weight * term
+    return {"loss": total, "control": control.detach(), **{k: t.detach() for k, (_, t) in terms.items()}}

@@ -14,11 +14,13 @@ import lightning.pytorch as pl
 import torch
 
 from mtlfd.models import build_network
-from mtlfd.training.losses import build_weights, mtlfd_loss
+from mtlfd.training.losses import LossWeights, build_weights, l2_parameters, mtlfd_loss
 from mtlfd.training.metrics import Figure3Metrics
 
 #: Learning-rate schedules (``optim.scheduler.type``); all step per optimizer step.
 SCHEDULES = ("none", "step", "cosine")
+#: The speed head added to the model config when ``aux.speed > 0`` and ``model.heads.speed`` is unset.
+SPEED_HEAD: dict[str, Any] = {"type": "mlp", "hidden": [256], "dropout": 0.0}
 
 
 def to_plain(value: Any) -> Any:
@@ -39,12 +41,37 @@ def check_optim_config(optim: Mapping[str, Any]) -> None:
         raise ValueError(f"unknown optim.scheduler.type '{kind}'; valid names: {', '.join(SCHEDULES)}")
 
 
+def resolve_heads(model: Mapping[str, Any], weights: LossWeights) -> dict[str, Any]:
+    """The model config with its speed head switched by the loss weight: ``aux.speed > 0`` adds
+    :data:`SPEED_HEAD` (unless ``model.heads.speed`` shapes it), so one override turns CILRS's speed
+    prediction on and the checkpoint's saved config rebuilds the same network.
+
+    Raises:
+        ValueError: ``model.heads.speed`` is set while ``aux.speed`` is 0 (the head would never train).
+    """
+    plain = to_plain(model)
+    heads = plain.get("heads")
+    has_speed = bool(heads and heads.get("speed"))
+    if has_speed and weights.speed == 0:
+        raise ValueError(
+            "model.heads.speed is set but aux.speed=0; the speed head is switched on by aux.speed > 0 "
+            "(e.g. aux.speed=0.05), model.heads.speed only shapes it"
+        )
+    if weights.speed > 0 and not has_speed:
+        from mtlfd.models.mtlfd import DEFAULT_HEADS
+
+        plain["heads"] = {**(heads or DEFAULT_HEADS), "speed": dict(SPEED_HEAD)}
+    return plain
+
+
 class MTLfDModule(pl.LightningModule):
     """Trains :class:`mtlfd.models.MTLfDNet` on demonstration batches.
 
     Args:
-        model: config of :func:`mtlfd.models.build_network` (``history``, ``encoder``, ``fusion``, ...).
-        loss: loss-weight preset, ``{"type": "full" | "none" | ..., alpha?, beta?, gamma?}``.
+        model: config of :func:`mtlfd.models.build_network` (``history``, ``encoder``, ``fusion``, ...);
+            the speed head is added per :func:`resolve_heads`.
+        loss: loss-weight preset, ``{"type": "full" | "none" | ..., alpha?, beta?, gamma?, presence?,
+            speed?, l2?}`` (:mod:`mtlfd.training.losses`).
         optim: ``lr`` (default 3e-4, the paper's), ``betas``, ``weight_decay``, ``scheduler``
             (``{"type": "none" | "step" | "cosine", step_size, gamma, min_lr_ratio}``, in optimizer steps).
         data_spec: what the data looked like (history, height, width, camera config) — kept for policies.
@@ -58,18 +85,20 @@ class MTLfDModule(pl.LightningModule):
         data_spec: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        weights = build_weights(to_plain(loss))
         plain = {
-            "model": to_plain(model),
+            "model": resolve_heads(model, weights),
             "loss": to_plain(loss),
             "optim": to_plain(optim or {}),
             "data_spec": to_plain(data_spec or {}),
         }
         check_optim_config(plain["optim"])
         self.save_hyperparameters(plain)
-        self.weights = build_weights(plain["loss"])
+        self.weights = weights
         self.net = build_network(plain["model"])
         if plain["model"].get("channels_last"):
             self.net = self.net.to(memory_format=torch.channels_last)
+        self._l2_params = l2_parameters(self.net, weights.l2)
         self.val_metrics = Figure3Metrics()
 
     def forward(self, frames: torch.Tensor, speed: torch.Tensor, command: torch.Tensor) -> dict[str, Any]:
@@ -78,7 +107,7 @@ class MTLfDModule(pl.LightningModule):
 
     def _step(self, batch: Mapping[str, torch.Tensor]) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
         outputs = self.net(batch["frames"], batch["speed"], batch["command"])
-        return outputs, mtlfd_loss(outputs, batch, self.weights, self.net.parameters())
+        return outputs, mtlfd_loss(outputs, batch, self.weights, self._l2_params)
 
     def _logs_this_step(self) -> bool:
         """Whether the Trainer writes step metrics after this step (every ``log_every_n_steps``).
@@ -92,7 +121,9 @@ class MTLfDModule(pl.LightningModule):
         return (self.global_step + 1) % max(1, trainer.log_every_n_steps) == 0 or bool(trainer.fast_dev_run)
 
     def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        """Eq. 3 on one batch; logs the total and each term under ``train/`` on logging steps."""
+        """Eq. 3 on one batch; logs the total and each unweighted term under ``train/`` on logging steps
+        (``control``, ``affordances``, ``primitives``, ``l2``, and ``presence`` / ``speed`` with those
+        heads), so ``train/loss`` can be read term by term."""
         _, terms = self._step(batch)
         if self._logs_this_step():
             size = batch["controls"].shape[0]
@@ -107,8 +138,10 @@ class MTLfDModule(pl.LightningModule):
         self.log("val/loss", terms["loss"], batch_size=batch["controls"].shape[0], sync_dist=True)
 
     def on_validation_epoch_end(self) -> None:
-        """Logs ``val/control_mse`` (+ per control), ``val/affordance_mae`` (+ per affordance, raw units)
-        and ``val/primitive_accuracy`` (exact match, + per label)."""
+        """Logs the :class:`Figure3Metrics` under ``val/``: ``control_mse`` (+ per control),
+        ``affordance_mae`` (+ per affordance, raw units), ``presence_accuracy`` (+ per affordance),
+        ``primitive_accuracy`` (exact match, + per label, mean per label, macro-F1, chance levels) and
+        ``speed_mae`` (m/s) with a speed head."""
         # compute() already reduced across ranks, so every rank holds the same values: the sync is a no-op
         # average that keeps Lightning's DDP bookkeeping (and its warning) satisfied
         self.log_dict({f"val/{k}": v for k, v in self.val_metrics.compute().items()}, sync_dist=True)

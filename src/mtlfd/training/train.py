@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from mtlfd.models.mtlfd import check_model_config
 from mtlfd.plugins import load_builtins, load_plugins
 from mtlfd.training.losses import build_weights
-from mtlfd.training.module import MTLfDModule, check_optim_config, to_plain
+from mtlfd.training.module import MTLfDModule, check_optim_config, resolve_heads, to_plain
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +85,7 @@ def validate_config(cfg: Mapping[str, Any] | DictConfig, with_data: bool = True)
     load_components()
     plain = _plain(cfg)
     check_model_config(plain["model"])
-    build_weights(plain["aux"])
+    resolve_heads(plain["model"], build_weights(plain["aux"]))  # aux.speed vs model.heads.speed
     check_optim_config(plain.get("optim") or {})
     data_history = (plain.get("data") or {}).get("history")
     if data_history is not None and int(data_history) != int(plain["model"]["history"]):
