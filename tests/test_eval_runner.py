@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from mtlfd.cli.evaluate import with_training_camera
+from mtlfd.cli.evaluate import training_data_spec, with_training_camera
 from mtlfd.eval.policy import CheckpointError
 from mtlfd.eval.runner import PolicySpec, run_suite, write_results
 from mtlfd.eval.simlink import make_env, preflight, save_video
@@ -173,6 +173,7 @@ def test_entering_a_junction_on_red_is_an_infraction() -> None:
 
 def test_evaluation_drives_with_the_camera_the_checkpoint_was_trained_on(small_camera_ckpt: Path) -> None:
     sim = {**SIM, "sensors": {"rgb": {"type": "front_camera", "width": 320, "height": 180, "fov_deg": 90.0}}}
-    rgb = with_training_camera(sim, str(small_camera_ckpt))["sensors"]["rgb"]
+    spec = training_data_spec(PolicySpec("checkpoint", str(small_camera_ckpt)))
+    rgb = with_training_camera(sim, spec)["sensors"]["rgb"]
     assert (rgb["width"], rgb["height"], rgb["fov_deg"], rgb["type"]) == (W, H, 100.0, "front_camera")
     assert sim["sensors"]["rgb"]["width"] == 320  # the caller's config is not modified

@@ -3,6 +3,7 @@
     mtlfd-evaluate                                        # the expert on the tiny suite
     mtlfd-evaluate checkpoint=outputs/train/runs/<time>/checkpoints/best.ckpt suite=town workers=2
     mtlfd-evaluate checkpoint=... video=true              # + an overlay clip of the first episode(s)
+    mtlfd-evaluate export=<folder written by mtlfd-export>   # an exported policy (onnxruntime / jit)
 
 Results go to the run folder as ``closed_loop.json`` + ``closed_loop.md``; when the checkpoint lies
 in a training run folder (``<run>/checkpoints/*.ckpt``) a copy goes next to that run's metrics, where
@@ -11,6 +12,7 @@ in a training run folder (``<run>/checkpoints/*.ckpt``) a copy goes next to that
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Mapping
 from pathlib import Path
@@ -26,7 +28,7 @@ load_all()
 
 
 #: The keys evaluation reads (the rest, e.g. ``paths`` and ``hydra``, is never resolved here).
-KEYS = ("suite", "sim", "policy", "checkpoint", "expert", "workers", "device", "precision", "video",
+KEYS = ("suite", "sim", "policy", "checkpoint", "export", "expert", "workers", "device", "precision", "video",
         "video_episodes", "video_format", "progress", "out_dir", "camera_from_checkpoint")  # fmt: skip
 
 
@@ -42,28 +44,49 @@ def _plain(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
 
 
 def policy_spec(cfg: Mapping[str, Any]) -> Any:
-    """The :class:`~mtlfd.eval.runner.PolicySpec` that ``policy`` / ``checkpoint`` name (not yet built)."""
+    """The :class:`~mtlfd.eval.runner.PolicySpec` that ``policy`` / ``checkpoint`` / ``export`` name
+    (not yet built)."""
     from mtlfd.eval.runner import PolicySpec
 
+    if cfg.get("checkpoint") and cfg.get("export"):
+        raise ValueError("set checkpoint=PATH or export=PATH, not both")
+    if cfg.get("export"):
+        return PolicySpec("export", export=str(cfg["export"]), device=cfg["device"])
     if cfg.get("checkpoint"):
         return PolicySpec(
             "checkpoint", str(cfg["checkpoint"]), device=cfg["device"], precision=str(cfg["precision"])
         )
     if cfg.get("policy", "expert") != "expert":
-        raise ValueError(f"policy must be 'expert' or set checkpoint=PATH, got policy={cfg['policy']!r}")
+        raise ValueError(
+            f"policy must be 'expert' or set checkpoint=PATH / export=PATH, got policy={cfg['policy']!r}"
+        )
     return PolicySpec("expert", expert=cfg.get("expert"))
 
 
-def with_training_camera(sim: Mapping[str, Any], checkpoint: str) -> dict[str, Any]:
-    """``sim`` with its front camera replaced by the one the checkpoint's training data was recorded with.
+def training_data_spec(policy: Any) -> dict[str, Any]:
+    """The ``data_spec`` (history, height, width, camera) a checkpoint or export :class:`PolicySpec`
+    was trained with, read without building the network."""
+    if policy.kind == "export":
+        from mtlfd.deploy.runtime import spec_path
+
+        spec = json.loads(spec_path(policy.export).read_text())
+        return {k: spec[k] for k in ("history", "height", "width", "camera") if k in spec}
+    from mtlfd.eval.policy import load_checkpoint
+
+    return dict(load_checkpoint(policy.checkpoint)["hyper_parameters"].get("data_spec") or {})
+
+
+def with_training_camera(sim: Mapping[str, Any], spec: Mapping[str, Any]) -> dict[str, Any]:
+    """``sim`` with its front camera replaced by the one the policy's training data was recorded with.
 
     A policy only makes sense with the camera it learned from (size and field of view), so by default
     the evaluation drives with that camera rather than failing on a mismatch
     (``camera_from_checkpoint=false`` keeps the sim config's camera, and the policy's check then says so).
-    """
-    from mtlfd.eval.policy import load_checkpoint
 
-    spec = load_checkpoint(checkpoint)["hyper_parameters"].get("data_spec") or {}
+    Args:
+        sim: the sim config.
+        spec: the policy's ``data_spec`` (:func:`training_data_spec`).
+    """
     camera = dict(spec.get("camera") or {})
     camera.update({key: int(spec[key]) for key in ("width", "height") if key in spec})
     if not camera:
@@ -91,8 +114,8 @@ def evaluate(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
     if spec.kind == "expert" and not plain.get("video"):
         # the expert reads the privileged world, never the camera: skip rendering (several x faster)
         plain["sim"] = {**plain["sim"], "render": False}
-    if spec.checkpoint and plain.get("camera_from_checkpoint", True):
-        plain["sim"] = with_training_camera(plain["sim"], spec.checkpoint)
+    if spec.kind != "expert" and plain.get("camera_from_checkpoint", True):
+        plain["sim"] = with_training_camera(plain["sim"], training_data_spec(spec))
     suite = SUITES.build(plain["suite"], sim=plain["sim"])
     if int(plain["workers"]) < 1:
         raise ValueError(f"workers must be >= 1, got {plain['workers']}")

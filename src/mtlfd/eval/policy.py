@@ -9,7 +9,8 @@ Both expose the same two calls, one per env step:
 first frame repeated until the buffer is full, since training windows never start before an
 episode) and feeds the network exactly what a training batch holds after transfer: frames
 (1, T, 3, H, W) float in [0, 1], speed (1,) m/s, command (1,) int64. The network does its own
-normalisation, so there is nothing else to copy from training.
+normalisation, so there is nothing else to copy from training. ``Policy.from_export`` drives an
+exported artifact (ONNX / TorchScript, :mod:`mtlfd.deploy`) through the same calls.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 import torch
 
 from mtlfd.models import MTLfDNet, build_network
+from mtlfd.registry import RegistryError
 
 
 class CheckpointError(ValueError):
@@ -89,6 +91,7 @@ class Policy:
         name: a label for results (e.g. the checkpoint path).
         device: torch device to run on.
         precision: ``"32"`` or ``"bf16"`` (autocast; the outputs are returned as float32).
+        model_cfg: the model config the network was built from (kept for exports).
     """
 
     def __init__(
@@ -98,21 +101,31 @@ class Policy:
         name: str = "policy",
         device: str | torch.device = "cpu",
         precision: str = "32",
+        model_cfg: Mapping[str, Any] | None = None,
     ) -> None:
         if precision not in ("32", "bf16"):
             raise ValueError(f"precision must be '32' or 'bf16', got {precision!r}")
         self.net = net.eval().to(device)
         self.device = torch.device(device)
-        self.history = int(data_spec.get("history", net.history))
-        if self.history != net.history:
+        self.precision = precision
+        self.model_cfg = dict(model_cfg or {})
+        self._bind_spec(data_spec, name, net.history)
+
+    def _bind_spec(self, data_spec: Mapping[str, Any], name: str, history: int) -> None:
+        """Sets what every policy reads from its training data: history, frame size, camera, name.
+
+        Raises:
+            CheckpointError: a ``data_spec`` history that is not the network's.
+        """
+        self.history = int(data_spec.get("history", history))
+        if self.history != history:
             raise CheckpointError(
-                f"{name}: data_spec history={self.history} frames but the encoder takes {net.history}"
+                f"{name}: data_spec history={self.history} frames but the encoder takes {history}"
             )
         self.frame_size = (data_spec.get("height"), data_spec.get("width"))
         self.camera = dict(data_spec.get("camera") or {})
         self.name = name
-        self.precision = precision
-        self._frames: deque[torch.Tensor] = deque(maxlen=self.history)
+        self._frames: deque[Any] = deque(maxlen=self.history)
         self.last_output: dict[str, Any] | None = None
 
     @classmethod
@@ -132,8 +145,27 @@ class Policy:
             net.load_state_dict(_network_weights(ckpt["state_dict"], net.state_dict()))
         except (CheckpointError, KeyError, ValueError) as exc:  # RegistryError is a KeyError
             message = exc.args[0] if exc.args else repr(exc)
+            if isinstance(exc, RegistryError):
+                message += " (a plugin's component needs that plugin in plugins/ or pip-installed)"
             raise CheckpointError(f"checkpoint {path}: {message}") from None
-        return cls(net, data_spec, name=str(path), device=device, precision=precision)
+        return cls(net, data_spec, name=str(path), device=device, precision=precision, model_cfg=model_cfg)
+
+    @classmethod
+    def from_export(cls, path: str | Path, device: str = "cpu") -> Policy:
+        """A policy driven by an exported artifact (``mtlfd-export``), with the same API as a checkpoint's.
+
+        ONNX artifacts run on onnxruntime, TorchScript ones on ``torch.jit``; both in fp32.
+
+        Args:
+            path: the artifact folder, its ``spec.json``, or its model file.
+            device: ``cpu`` or ``cuda[:i]`` (onnxruntime's CUDA provider where it is installed).
+
+        Raises:
+            ExportError: a missing or unreadable artifact.
+        """
+        from mtlfd.deploy.runtime import ExportedModel, ExportedPolicy
+
+        return ExportedPolicy(ExportedModel(path, device=device))
 
     def check_frame_shape(self, shape: tuple[int, ...]) -> None:
         """Checks that the env camera's (H, W, 3) frames are the size the network was trained on.
@@ -196,7 +228,10 @@ class Policy:
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
         """Observation dict (``rgb`` (H, W, 3) uint8, ``speed``, ``command``) -> (3,) float32 controls."""
         self.last_output = self.forward(obs)
-        return self.last_output["controls"][0].float().cpu().numpy().astype(np.float32)
+        controls = self.last_output["controls"][0]
+        if isinstance(controls, torch.Tensor):
+            controls = controls.float().cpu().numpy()
+        return np.asarray(controls, np.float32)
 
 
 class ExpertPolicy:

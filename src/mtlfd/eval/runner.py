@@ -35,11 +35,12 @@ class PolicySpec:
     """A picklable description of the policy to drive, built inside each worker.
 
     Attributes:
-        kind: ``"expert"`` (the privileged reference) or ``"checkpoint"``.
+        kind: ``"expert"`` (the privileged reference), ``"checkpoint"`` or ``"export"``.
         checkpoint: the Lightning checkpoint path when ``kind == "checkpoint"``.
         expert: the ``EXPERTS`` config when ``kind == "expert"`` (default: the sim config's expert).
-        device: torch device for a checkpoint policy.
-        precision: ``"32"`` or ``"bf16"``.
+        device: torch device for a checkpoint or export policy.
+        precision: ``"32"`` or ``"bf16"`` (checkpoints; exports run in fp32).
+        export: the ``mtlfd-export`` artifact folder when ``kind == "export"``.
     """
 
     kind: str = "expert"
@@ -47,17 +48,20 @@ class PolicySpec:
     expert: Mapping[str, Any] | None = None
     device: str = "cpu"
     precision: str = "32"
+    export: str | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in ("expert", "checkpoint"):
-            raise ValueError(f"policy must be 'expert' or a checkpoint, got kind={self.kind!r}")
+        if self.kind not in ("expert", "checkpoint", "export"):
+            raise ValueError(f"policy must be 'expert', a checkpoint or an export, got kind={self.kind!r}")
         if self.kind == "checkpoint" and not self.checkpoint:
             raise ValueError("a checkpoint policy needs checkpoint=PATH")
+        if self.kind == "export" and not self.export:
+            raise ValueError("an export policy needs export=PATH")
 
     @property
     def label(self) -> str:
-        """``expert`` or the checkpoint path (labels results)."""
-        return "expert" if self.kind == "expert" else str(self.checkpoint)
+        """``expert``, the checkpoint path or the export folder (labels results)."""
+        return {"expert": "expert", "checkpoint": str(self.checkpoint), "export": str(self.export)}[self.kind]
 
     def build(self) -> Any:
         """The policy object (``reset(env)``, ``act(obs)``)."""
@@ -65,6 +69,8 @@ class PolicySpec:
 
         if self.kind == "expert":
             return ExpertPolicy(self.expert)
+        if self.kind == "export":
+            return Policy.from_export(self.export, device=self.device)
         return Policy.from_checkpoint(self.checkpoint, device=self.device, precision=self.precision)
 
 

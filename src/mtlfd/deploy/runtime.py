@@ -1,0 +1,175 @@
+"""Run exported policies: onnxruntime for ONNX artifacts, ``torch.jit`` for TorchScript ones.
+
+:class:`ExportedModel` is the artifact as a function of numpy arrays (what a non-mtlfd consumer
+does, in a dozen lines); :class:`ExportedPolicy` puts it behind the :class:`mtlfd.eval.Policy` API,
+so ``mtlfd-evaluate export=<folder>`` and the overlays drive it like a checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mtlfd.eval.policy import CheckpointError, Policy
+
+
+class ExportError(CheckpointError):
+    """An export artifact is missing, unreadable, or given inputs it was not exported for."""
+
+
+def spec_path(path: str | Path) -> Path:
+    """The ``spec.json`` of an artifact given as its folder, its spec or its model file.
+
+    Raises:
+        ExportError: when no spec.json is there.
+    """
+    path = Path(path)
+    spec = path / "spec.json" if path.is_dir() else path.with_name("spec.json")
+    if not path.exists():
+        raise ExportError(f"export {path} does not exist; make one with mtlfd-export checkpoint=...")
+    if not spec.is_file():
+        raise ExportError(f"export {path} has no spec.json beside it; it was not written by mtlfd-export")
+    return spec
+
+
+def nest_outputs(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """Flat ``attention.<query>`` outputs -> the network's output dict (``attention`` a nested dict)."""
+    nested: dict[str, Any] = {k: v for k, v in flat.items() if not k.startswith("attention.")}
+    nested["attention"] = {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith("attention.")}
+    return nested
+
+
+class ExportedModel:
+    """An exported artifact as a function ``run(frames, speed, command) -> {output name: array}``.
+
+    Args:
+        path: the artifact folder, its ``spec.json`` or its model file.
+        device: ``cpu`` or ``cuda[:i]``.
+        threads: intra-op threads of onnxruntime (default: torch's current setting, so evaluation
+            workers that pin torch to one thread pin onnxruntime too).
+
+    Raises:
+        ExportError: a missing or unreadable artifact.
+    """
+
+    def __init__(self, path: str | Path, device: str = "cpu", threads: int | None = None) -> None:
+        spec_file = spec_path(path)
+        try:
+            self.spec: dict[str, Any] = json.loads(spec_file.read_text())
+            fmt, model_file = self.spec["format"], spec_file.parent / self.spec["model_file"]
+        except (json.JSONDecodeError, KeyError) as exc:
+            raise ExportError(f"export spec {spec_file} is unreadable ({exc!r})") from None
+        if not model_file.is_file():
+            raise ExportError(f"export {spec_file.parent} lacks its model file {model_file.name}")
+        self.name = str(spec_file.parent)
+        self.format = fmt
+        self.outputs: list[str] = list(self.spec["outputs"])
+        self.device = torch.device(device)
+        if fmt == "onnx":
+            self._session = self._onnx_session(model_file, threads)
+        elif fmt == "torchscript":
+            self._module = torch.jit.load(str(model_file), map_location=self.device).eval()
+        else:
+            raise ExportError(f"export {spec_file.parent} has unknown format {fmt!r}")
+
+    def _onnx_session(self, model_file: Path, threads: int | None) -> Any:
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = int(threads or torch.get_num_threads())
+        options.inter_op_num_threads = 1
+        providers = ["CPUExecutionProvider"]
+        if self.device.type == "cuda":
+            if "CUDAExecutionProvider" not in ort.get_available_providers():
+                raise ExportError("device=cuda needs onnxruntime-gpu (onnxruntime has no CUDA provider here)")
+            providers.insert(0, ("CUDAExecutionProvider", {"device_id": self.device.index or 0}))
+        return ort.InferenceSession(str(model_file), options, providers=providers)
+
+    @property
+    def history(self) -> int:
+        """Frames per input window."""
+        return int(self.spec["history"])
+
+    @property
+    def data_spec(self) -> dict[str, Any]:
+        """``history``, ``height``, ``width``, ``camera``: the same keys as a checkpoint's ``data_spec``."""
+        return {k: self.spec[k] for k in ("history", "height", "width", "camera")}
+
+    def check_inputs(self, frames: np.ndarray) -> None:
+        """Checks one window batch against the exported layout.
+
+        Raises:
+            ExportError: naming the expected and the given shape or dtype.
+        """
+        expected = (self.history, int(self.spec["height"]), int(self.spec["width"]), 3)
+        if frames.dtype != np.uint8 or frames.ndim != 5 or tuple(frames.shape[1:]) != expected:
+            raise ExportError(
+                f"{self.name} takes uint8 frames (B, {', '.join(map(str, expected))}), "
+                f"got {frames.dtype} {tuple(frames.shape)}"
+            )
+
+    def run(self, frames: np.ndarray, speed: np.ndarray, command: np.ndarray) -> dict[str, np.ndarray]:
+        """One forward pass.
+
+        Args:
+            frames: uint8 (B, T, H, W, 3), the last T camera images, oldest first.
+            speed: (B,) m/s.
+            command: (B,) indices into ``names.COMMANDS``.
+
+        Returns:
+            ``{name: array}`` for every name of ``spec["outputs"]``, float32.
+        """
+        self.check_inputs(frames)
+        speed = np.asarray(speed, np.float32).reshape(-1)
+        command = np.asarray(command, np.int64).reshape(-1)
+        if self.format == "onnx":
+            values = self._session.run(self.outputs, {"frames": frames, "speed": speed, "command": command})
+        else:
+            with torch.inference_mode():
+                tensors = self._module(
+                    torch.from_numpy(np.ascontiguousarray(frames)).to(self.device),
+                    torch.from_numpy(speed).to(self.device),
+                    torch.from_numpy(command).to(self.device),
+                )
+            values = [t.float().cpu().numpy() for t in tensors]
+        return dict(zip(self.outputs, values, strict=True))
+
+
+class ExportedPolicy(Policy):
+    """:class:`~mtlfd.eval.policy.Policy` on an :class:`ExportedModel` (built by ``Policy.from_export``).
+
+    It keeps the same rolling window (uint8 frames, the first repeated at an episode start) and
+    returns the same output dict in ``last_output`` (numpy arrays instead of tensors).
+    """
+
+    def __init__(self, model: ExportedModel) -> None:
+        self.model = model
+        self.device = model.device
+        self.precision = "32"
+        self.model_cfg = dict(model.spec.get("model") or {})
+        self._bind_spec(model.data_spec, model.name, model.history)
+        self._frames: deque[np.ndarray] = deque(maxlen=self.history)
+
+    def _window(self, rgb: np.ndarray) -> np.ndarray:
+        """Pushes the current frame and returns the uint8 (1, T, H, W, 3) window, oldest first."""
+        frame = np.ascontiguousarray(rgb, np.uint8)
+        if not self._frames:
+            self._frames.extend([frame] * self.history)
+        else:
+            self._frames.append(frame)
+        return np.stack(self._frames)[None]
+
+    def forward(self, obs: Mapping[str, Any]) -> dict[str, Any]:
+        """Pushes the observation into the history and runs the artifact; returns the output dict."""
+        flat = self.model.run(
+            self._window(obs["rgb"]),
+            np.asarray(obs["speed"], np.float32).reshape(1),
+            np.asarray(obs["command"], np.int64).reshape(1),
+        )
+        return nest_outputs(flat)

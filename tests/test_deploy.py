@@ -1,0 +1,181 @@
+"""mtlfd-export and Policy.from_export: parity with the checkpoint, closed-loop equality, clear errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import pytest
+import torch
+from fixtures_data import real_dataset_path
+
+from mtlfd.cli.evaluate import training_data_spec
+from mtlfd.cli.export import default_out_dir, export
+from mtlfd.data.windows import load_windows
+from mtlfd.deploy.export import FORMATS, PARITY_TOL, export_checkpoint
+from mtlfd.deploy.runtime import ExportedModel, ExportError
+from mtlfd.eval.policy import CheckpointError, Policy
+from mtlfd.eval.runner import PolicySpec
+from mtlfd.eval.visualize import frame_info_from_output, render_frame
+from mtlfd.plugins import load_builtins, load_plugins
+from mtlfd.registries import ENCODERS, FUSIONS
+from mtlfd.training.module import MTLfDModule
+
+# built-ins and the in-repo plugins (the gated fusion) before conftest snapshots the registries
+load_builtins("models")
+load_plugins()
+
+H, W, T = 36, 64, 6  # the real test dataset's camera; the paper's history
+#: The cheap combinations run in the fast set; every other encoder x fusion is a slow test.
+FAST = {("small_cnn", "attention", "onnx"), ("small_cnn", "attention", "torchscript")}
+CASES = [
+    pytest.param(e, f, fmt, marks=() if (e, f, fmt) in FAST else pytest.mark.slow, id=f"{e}-{f}-{fmt}")
+    for e in ENCODERS.names()
+    for f in FUSIONS.names()
+    for fmt in ("onnx", "torchscript")
+]
+
+
+def make_checkpoint(path: Path, encoder: str = "small_cnn", fusion: str = "attention") -> Path:
+    """A checkpoint written by Lightning for a freshly initialised network with the test camera."""
+    torch.manual_seed(0)
+    enc = {"type": encoder, "channels": [8, 8, 16, 16, 16]} if encoder == "small_cnn" else {"type": encoder}
+    model = {"history": T, "encoder": enc, "fusion": {"type": fusion}, "feature_dim": 64}
+    spec = {"history": T, "height": H, "width": W, "camera": {"type": "front_camera", "fov_deg": 100.0}}
+    module = MTLfDModule(model=model, loss={"type": "full"}, data_spec=spec)
+    trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    trainer.strategy.connect(module)
+    trainer.save_checkpoint(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_checkpoint(tmp_path_factory.mktemp("ckpt") / "best.ckpt")
+
+
+@pytest.fixture(scope="module")
+def exports(checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("export")
+    return {fmt: export_checkpoint(checkpoint, root / fmt, fmt).parent for fmt in ("onnx", "torchscript")}
+
+
+@pytest.fixture(scope="session")
+def recorded_windows(tmp_path_factory: pytest.TempPathFactory) -> dict[str, torch.Tensor]:
+    """16 windows of the real tiny-town dataset, as the DataLoader serves them (uint8 frames)."""
+    train, _, _ = load_windows(str(real_dataset_path(tmp_path_factory)), T, 0.0, 1.0)
+    return train.__getitems__(np.linspace(0, len(train) - 1, 16).astype(int).tolist())
+
+
+@pytest.mark.parametrize(("encoder", "fusion", "fmt"), CASES)
+def test_export_matches_the_checkpoint_on_recorded_windows(
+    encoder: str, fusion: str, fmt: str, recorded_windows: dict, tmp_path: Path
+) -> None:
+    ckpt = make_checkpoint(tmp_path / "model.ckpt", encoder, fusion)
+    exported = ExportedModel(export_checkpoint(ckpt, tmp_path / "export", fmt))
+    net = Policy.from_checkpoint(ckpt).net
+    frames, speed, command = (recorded_windows[k] for k in ("frames", "speed", "command"))
+    with torch.no_grad():
+        expected = net(frames.permute(0, 1, 4, 2, 3).float() / 255, speed, command)
+    got = exported.run(frames.numpy(), speed.numpy(), command.numpy())
+    assert got["controls"].shape == (16, 3)
+    np.testing.assert_allclose(got["controls"], expected["controls"].numpy(), atol=PARITY_TOL, rtol=0)
+    np.testing.assert_allclose(got["affordances"], expected["affordances"].numpy(), atol=1e-3, rtol=0)
+    # every attention stage of the fusion is a named output (none for attention-free fusions)
+    assert sorted(k for k in got if k.startswith("attention.")) == sorted(
+        f"attention.{k}" for k in expected["attention"]
+    )
+    for key, weights in expected["attention"].items():
+        np.testing.assert_allclose(got[f"attention.{key}"], weights.numpy(), atol=1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
+def test_from_export_drives_like_the_checkpoint(fmt: str, checkpoint: Path, exports: dict) -> None:
+    reference, exported = Policy.from_checkpoint(checkpoint), Policy.from_export(exports[fmt])
+    assert (exported.history, exported.frame_size) == (T, (H, W))
+    rng = np.random.default_rng(0)
+    for step in range(T + 2):  # past a full window: the rolling history must match too
+        obs = {"rgb": rng.integers(0, 256, (H, W, 3), np.uint8), "speed": [3.0 + step], "command": step % 4}
+        np.testing.assert_allclose(exported.act(obs), reference.act(obs), atol=PARITY_TOL, rtol=0)
+    # the overlays draw the exported policy's attention maps and auxiliary predictions
+    info = frame_info_from_output(obs["rgb"], 1, 3.0, exported.last_output)
+    assert set(info.attention) == {"speed", "command", "affordances", "primitives"}
+    assert render_frame(info).ndim == 3
+    exported.reset()
+    reference.reset()
+    np.testing.assert_allclose(exported.act(obs), reference.act(obs), atol=PARITY_TOL, rtol=0)
+
+
+def test_spec_names_the_camera_the_names_and_the_check(exports: dict, checkpoint: Path) -> None:
+    spec = json.loads((exports["onnx"] / "spec.json").read_text())
+    assert (spec["history"], spec["height"], spec["width"], spec["camera"]["fov_deg"]) == (T, H, W, 100.0)
+    assert spec["inputs"]["frames"]["shape"] == ["batch", T, H, W, 3]
+    assert spec["names"]["controls"] == ["steer", "throttle", "brake"]
+    assert spec["outputs"][:3] == ["controls", "affordances", "primitive_logits"]
+    assert spec["check"]["max_abs_diff"]["controls"] <= PARITY_TOL
+    assert spec["versions"]["torch"] == torch.__version__
+    # mtlfd-evaluate reads the training camera from the spec like from a checkpoint
+    spec = training_data_spec(PolicySpec("export", export=str(exports["onnx"])))
+    assert (spec["height"], spec["width"], spec["camera"]["fov_deg"]) == (H, W, 100.0)
+
+
+def test_camera_of_another_size_is_one_sentence(exports: dict) -> None:
+    policy = Policy.from_export(exports["onnx"])
+    with pytest.raises(CheckpointError, match=r"trained on 64x36 frames but the env camera renders 320x180"):
+        policy.check_frame_shape((180, 320, 3))
+    with pytest.raises(ExportError, match=r"takes uint8 frames \(B, 6, 36, 64, 3\), got uint8 \(1, 6, 180"):
+        policy.model.run(np.zeros((1, T, 180, 320, 3), np.uint8), np.zeros(1), np.zeros(1))
+
+
+def test_bad_export_requests_fail_before_any_work(checkpoint: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"format='tflite' is not an export format; choose one of onnx, "):
+        export({"checkpoint": str(tmp_path / "not_read.ckpt"), "format": "tflite"})
+    ckpt = torch.load(checkpoint, weights_only=True)
+    ckpt["hyper_parameters"]["model"]["fusion"]["type"] = "my_plugin_fusion"
+    torch.save(ckpt, tmp_path / "plugin.ckpt")
+    with pytest.raises(CheckpointError, match=r"unknown fusion 'my_plugin_fusion'; valid names: .*plugin"):
+        export({"checkpoint": str(tmp_path / "plugin.ckpt"), "format": "onnx"})
+    assert not (tmp_path / "export").exists()
+    with pytest.raises(ExportError, match="does not exist; make one with mtlfd-export"):
+        Policy.from_export(tmp_path / "nowhere")
+
+
+def test_cli_writes_next_to_the_checkpoint_by_default(checkpoint: Path) -> None:
+    spec = export({"checkpoint": str(checkpoint), "format": "torchscript"})
+    assert (
+        spec.parent
+        == default_out_dir(checkpoint, "torchscript")
+        == checkpoint.parent / "export/best_torchscript"
+    )
+    assert (spec.parent / "policy.pt").is_file()
+
+
+@pytest.mark.slow
+def test_exports_score_like_the_checkpoint_closed_loop(tmp_path: Path) -> None:
+    """Same suite, same seeds: the checkpoint and both exports drive the same episodes to the same scores."""
+    from fixtures_data import tiny_sim_cfg
+
+    from mtlfd.eval.runner import run_suite
+    from mtlfd.eval.suites import build_suite
+
+    # an untrained network brakes as much as it accelerates and never moves: bias the control head to
+    # full throttle, so the car drives and its steering (from the images) decides the trajectory
+    ckpt = torch.load(make_checkpoint(tmp_path / "drive.ckpt"), weights_only=True)
+    last_bias = [k for k in ckpt["state_dict"] if k.startswith("net.control_head") and k.endswith("bias")][-1]
+    ckpt["state_dict"][last_bias] = torch.tensor([0.0, 4.0, -4.0])
+    torch.save(ckpt, tmp_path / "drive.ckpt")
+    exports = {fmt: export_checkpoint(tmp_path / "drive.ckpt", tmp_path / fmt, fmt).parent for fmt in FORMATS}
+    sim = {**tiny_sim_cfg(), "max_time_s": 8.0}
+    suite = build_suite("t", sim, {"train": {}}, {"empty": {"n_vehicles": 0, "n_pedestrians": 0}},
+                        cells=(("straight", "empty"),), seeds=(0, 1), episodes=1)  # fmt: skip
+    specs = [PolicySpec("checkpoint", str(tmp_path / "drive.ckpt"))]
+    specs += [PolicySpec("export", export=str(path)) for path in exports.values()]
+    rows = [run_suite(suite, spec, workers=1, progress=False)["episodes"] for spec in specs]
+    assert all(r["distance_m"] > 5.0 for r in rows[0])  # it drove
+    numbers = ("distance_m", "driving_score", "route_completion", "duration_s")
+    for other in rows[1:]:
+        assert [(r["id"], r["end_reason"]) for r in other] == [(r["id"], r["end_reason"]) for r in rows[0]]
+        for got, expected in zip(other, rows[0], strict=True):
+            assert {k: got[k] for k in numbers} == pytest.approx({k: expected[k] for k in numbers}, abs=1e-3)
