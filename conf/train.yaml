@@ -24,6 +24,8 @@ seed: 0
 # resume: "last" = <run folder>/checkpoints/last.ckpt when it exists (fresh start otherwise), or a .ckpt path.
 # Resume a killed run in place: python train.py <same overrides> hydra.run.dir=<its folder> ckpt_path=last
 ckpt_path: null
+# start from the network weights of another run's checkpoint (fine-tuning; DAgger's iterations), a .ckpt path
+init_weights: null
 # returned by main() for hyper-parameter sweepers
 optimized_metric: val/control_mse
 

@@ -8,6 +8,12 @@ num_workers: 0       # frames sit decoded in memory: worker processes only add c
 seed: ${seed}
 memory_budget_gb: 8.0  # decode all frames into RAM if they fit (320x180 RGB = 173 kB/frame), else read zarr
 pin_memory: false
+# null = validate on the held-out tail of `path`; a dataset folder = validate on all of it and train on
+# all of `path` (DAgger validates every iteration on the same demonstrations this way)
+val_path: null
+# Oversampling of rare events against behaviour cloning's imbalance (mtlfd.data.sampling): a window is
+# drawn with probability ~ the largest weight among its events, e.g. {start: 4.0, turn: 2.0, halt: 2.0}
+sampling: null
 # Applied batched on the device, training only; same parameters for all frames of a window.
 # null disables one; ranges are [low, high]; intensities on the [0, 1] scale.
 augment:

@@ -13,9 +13,10 @@ from typing import Any
 
 import lightning as L
 import torch
-from torch.utils.data import DataLoader
+from torch.utils.data import DataLoader, WeightedRandomSampler
 
 from mtlfd.data.augment import BatchAugment
+from mtlfd.data.sampling import check_sampling, window_weights
 from mtlfd.data.store import read_card
 from mtlfd.data.windows import WindowDataset, collate_batch, load_windows
 
@@ -44,6 +45,10 @@ class DemoDataModule(L.LightningDataModule):
         seed: seed of the shuffling and augmentation generators.
         memory_budget_gb: decode all frames into memory when they fit in this many GB, else read zarr.
         pin_memory: pin host batches (useful with a GPU).
+        val_path: a separate dataset to validate on (all of it); ``path`` is then trained on whole.
+            DAgger uses it so that every iteration is validated on the same demonstrations.
+        sampling: ``{event: weight}`` oversampling of rare training events (see
+            :mod:`mtlfd.data.sampling`), or ``None`` for uniform sampling.
 
     Raises:
         DatasetError: if ``path`` is not a readable dataset (checked here, before any training).
@@ -61,6 +66,8 @@ class DemoDataModule(L.LightningDataModule):
         seed: int = 0,
         memory_budget_gb: float = 8.0,
         pin_memory: bool = False,
+        val_path: str | None = None,
+        sampling: Mapping[str, float] | None = None,
     ) -> None:
         super().__init__()
         for name, value in dict(history=history, batch_size=batch_size).items():
@@ -74,7 +81,12 @@ class DemoDataModule(L.LightningDataModule):
         self.val_fraction, self.num_workers, self.seed = float(val_fraction), int(num_workers), int(seed)
         self.memory_budget_gb, self.pin_memory = float(memory_budget_gb), bool(pin_memory)
         self.augment = BatchAugment(augment, seed=seed)
+        self.sampling = dict(sampling) if sampling else None
+        check_sampling(self.sampling)  # unknown events / bad weights fail here, before any loading
         self.card = read_card(self.path)
+        self.val_path = str(val_path) if val_path else None
+        if self.val_path is not None:
+            read_card(self.val_path)
         self.train_set: WindowDataset | None = None
         self.val_set: WindowDataset | None = None
         self._image_shape: tuple[int, int] | None = None
@@ -89,9 +101,13 @@ class DemoDataModule(L.LightningDataModule):
         """Decodes the dataset into memory once and builds the window datasets (idempotent)."""
         if self.train_set is not None:
             return
-        self.train_set, self.val_set, store = load_windows(
-            self.path, self.history, self.val_fraction, self.memory_budget_gb
-        )
+        if self.val_path is None:
+            self.train_set, self.val_set, store = load_windows(
+                self.path, self.history, self.val_fraction, self.memory_budget_gb
+            )
+        else:
+            self.train_set, _, store = load_windows(self.path, self.history, 0.0, self.memory_budget_gb)
+            self.val_set = load_windows(self.val_path, self.history, 0.0, self.memory_budget_gb)[0]
         self._image_shape = store.image_shape()
 
     @property
@@ -108,10 +124,15 @@ class DemoDataModule(L.LightningDataModule):
         if dataset is None:
             raise RuntimeError("DemoDataModule.setup() must run before asking for a dataloader")
         generator = torch.Generator().manual_seed(self.seed)
+        sampler = None
+        if train and self.sampling:
+            weights = window_weights(dataset.labels, dataset.ends, self.sampling)
+            sampler = WeightedRandomSampler(weights, len(weights), replacement=True, generator=generator)
         return DataLoader(
             dataset,
             batch_size=self.batch_size,
-            shuffle=train,
+            shuffle=train and sampler is None,
+            sampler=sampler,
             drop_last=train and len(dataset) > self.batch_size,
             num_workers=self.num_workers,
             collate_fn=collate_batch,
@@ -124,7 +145,7 @@ class DemoDataModule(L.LightningDataModule):
         return self._loader(self.train_set, train=True)
 
     def val_dataloader(self) -> DataLoader | list:
-        if self.val_fraction == 0:
+        if self.val_fraction == 0 and self.val_path is None:
             return []
         return self._loader(self.val_set, train=False)
 

@@ -132,9 +132,24 @@ def stack_records(records: list[Any]) -> dict[str, np.ndarray]:
 
 
 def record_episode(
-    sim_cfg: Mapping[str, Any], seed: int, max_frames: int | None, annotators: Mapping[str, Any] | None
+    sim_cfg: Mapping[str, Any],
+    seed: int,
+    max_frames: int | None,
+    annotators: Mapping[str, Any] | None,
+    actor: Any = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Drives one expert episode and annotates it.
+    """Drives one episode labelled by the expert and annotates it.
+
+    This is the one recording path: expert demonstrations (``actor=None``: DART noise on the expert)
+    and DAgger rollouts (an actor that lets the policy drive) both go through it, so their episodes
+    share the schema and the annotators.
+
+    Args:
+        sim_cfg: the simulator config.
+        seed: the episode seed.
+        max_frames: cap on recorded frames (``None`` = until the simulator ends the episode).
+        annotators: ``{name: kwargs}`` of ANNOTATORS entries.
+        actor: a :class:`mtlfd.sim.rollout.Actor` deciding what is executed (default: DART noise).
 
     Returns:
         ``(arrays, attrs)``: the episode arrays (schema.ARRAYS plus annotator outputs) and metadata.
@@ -142,7 +157,7 @@ def record_episode(
     from mtlfd.sim.rollout import demonstrate
 
     start = time.perf_counter()
-    records = list(demonstrate(sim_cfg, seed, max_frames=max_frames))
+    records = list(demonstrate(sim_cfg, seed, max_frames=max_frames, actor=actor))
     arrays = stack_records(records)
     fps = frame_rate(arrays["time"])
     for name, annotator in build_annotators(annotators).items():

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from mtlfd.registries import EXPERTS
+from mtlfd.sim.annotate import stop_reason
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.env import TownEnv
 from mtlfd.sim.noise import DartNoise
@@ -40,6 +41,9 @@ class StepRecord:
         lane_offset: metres from the own lane's centre, + right.
         yaw_rate: rad/s, + right.
         in_junction: True on a junction connector.
+        manoeuvre: the expert's lane manoeuvre behind ``controls`` (index into ``schema.MANOEUVRES``;
+            0 = keep lane for drivers without one, e.g. the human).
+        stop_reason: why the ego stands still (index into ``schema.STOP_REASONS``, 0 = moving).
         agents: (48, 6) float32 nearest agents, rows [kind, x, y, heading, speed, length] with kind 0 none /
             1 vehicle / 2 pedestrian.
         time: seconds since the episode start.
@@ -61,7 +65,45 @@ class StepRecord:
     in_junction: bool
     agents: np.ndarray
     time: float
+    manoeuvre: int = 0
+    stop_reason: int = 0
     done_reason: str = ""
+
+
+class Actor(Protocol):
+    """Decides what the car executes at each recorded frame, given the expert's clean action (the label).
+
+    The default actor is the DART noise injector (:class:`DartActor`); DAgger's actor lets a learned
+    policy drive instead (``mtlfd.dagger.actor``). Either way the record's label stays the expert's
+    clean action, so every source writes the same dataset schema through the same annotators.
+    """
+
+    def reset(self, env: TownEnv, seed: int) -> None:
+        """Called once per episode, after the env reset and before the first frame."""
+
+    def __call__(
+        self, obs: Mapping[str, Any], clean: np.ndarray, world: World, dt: float
+    ) -> tuple[np.ndarray, bool]:
+        """Returns ``(executed (3,) float32, flag)``; ``flag`` is stored as the frame's ``noise`` array:
+        True where what ran differs from the label (noise, or the policy in control)."""
+
+
+class DartActor:
+    """The expert's clean action perturbed by DART-style temporal noise (the demonstration default)."""
+
+    def __init__(self, noise: Any) -> None:
+        self.params = noise
+        self.noise: DartNoise | None = None
+
+    def reset(self, env: TownEnv, seed: int) -> None:
+        """A fresh noise stream per episode, a pure function of the seed."""
+        self.noise = DartNoise(self.params, np.random.default_rng([seed, 7]))
+
+    def __call__(
+        self, obs: Mapping[str, Any], clean: np.ndarray, world: World, dt: float
+    ) -> tuple[np.ndarray, bool]:
+        """The noisy executed controls and whether noise is active."""
+        return self.noise(clean, dt)
 
 
 def nearest_agents(world: World, k: int = MAX_AGENTS) -> np.ndarray:
@@ -91,13 +133,18 @@ class Demonstrator:
         sim_cfg: the sim config (``expert``, ``noise`` and ``sensors`` included), validated first.
         seed: episode seed; world, noise and everything derived are a pure function of it.
         max_frames: stop after this many frames (the last then has ``done_reason="timeout"``).
+        actor: what the car executes (default: :class:`DartActor` with the config's noise).
 
     Raises:
         ValueError: on a bad config or ``max_frames < 1``, before anything is simulated.
     """
 
     def __init__(
-        self, sim_cfg: Mapping[str, Any] | SimConfig, seed: int, max_frames: int | None = None
+        self,
+        sim_cfg: Mapping[str, Any] | SimConfig,
+        seed: int,
+        max_frames: int | None = None,
+        actor: Actor | None = None,
     ) -> None:
         self.cfg = sim_cfg if isinstance(sim_cfg, SimConfig) else SimConfig.from_mapping(sim_cfg)
         if max_frames is not None and max_frames < 1:
@@ -105,7 +152,7 @@ class Demonstrator:
         self.seed, self.max_frames = seed, max_frames
         self.expert = EXPERTS.build(self.cfg.expert)
         self.env = TownEnv(self.cfg)
-        self.noise = DartNoise(self.cfg.noise, np.random.default_rng([seed, 7]))
+        self.actor = actor if actor is not None else DartActor(self.cfg.noise)
         self.info: dict[str, Any] = {}
 
     @property
@@ -118,10 +165,11 @@ class Demonstrator:
         obs, info = env.reset(seed=self.seed)
         self.expert.reset()
         frame, dt = 0, 1.0 / cfg.record_hz
+        self.actor.reset(env, self.seed)
         while True:
             world = self.world
             clean = np.asarray(self.expert(world), np.float32)
-            executed, noisy = self.noise(clean, dt)
+            executed, noisy = self.actor(obs, clean, world, dt)
             record = StepRecord(
                 rgb=obs["rgb"],
                 bev=env.render_sensor("bev") if "bev" in env.sensors else np.zeros((1, 1, 3), np.uint8),
@@ -138,6 +186,8 @@ class Demonstrator:
                 in_junction=world.in_junction,
                 agents=nearest_agents(world),
                 time=float(world.time),
+                manoeuvre=int(getattr(self.expert, "manoeuvre", 0)),
+                stop_reason=stop_reason(world),
             )
             obs, _, terminated, truncated, info = env.step(executed)
             self.info = info
@@ -150,11 +200,14 @@ class Demonstrator:
 
 
 def demonstrate(
-    sim_cfg: Mapping[str, Any] | SimConfig, seed: int, max_frames: int | None = None
+    sim_cfg: Mapping[str, Any] | SimConfig,
+    seed: int,
+    max_frames: int | None = None,
+    actor: Actor | None = None,
 ) -> Iterator[StepRecord]:
-    """Runs one expert episode and yields its recorded frames (see :class:`Demonstrator`).
+    """Runs one episode labelled by the expert and yields its recorded frames (see :class:`Demonstrator`).
 
     Raises:
         ValueError: on a bad config or ``max_frames < 1``, before anything is simulated.
     """
-    return iter(Demonstrator(sim_cfg, seed, max_frames))
+    return iter(Demonstrator(sim_cfg, seed, max_frames, actor))

@@ -96,7 +96,31 @@ def validate_config(cfg: Mapping[str, Any] | DictConfig, with_data: bool = True)
     if with_data:
         _check_dataset(plain["data"])
     resolve_checkpoint(plain.get("ckpt_path"), Path(plain["paths"]["output_dir"]))
+    if plain.get("init_weights") and not Path(plain["init_weights"]).is_file():
+        raise FileNotFoundError(f"init_weights {plain['init_weights']} does not exist; pass a .ckpt file")
     return plain
+
+
+def load_initial_weights(module: pl.LightningModule, path: str | Path) -> None:
+    """Starts ``module`` from the network weights of another run's checkpoint (fine-tuning, DAgger).
+
+    Only the weights are taken (read with ``weights_only=True``), not the optimiser, the step counter
+    or the schedule: the new run trains for its own ``max_steps`` from there.
+
+    Raises:
+        FileNotFoundError: the checkpoint does not exist.
+        ValueError: its weights do not fit this model (another encoder, fusion or head).
+    """
+    import torch
+
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"init_weights {path} does not exist; pass a .ckpt file")
+    state = torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
+    try:
+        module.load_state_dict(state)
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[0]
+        raise ValueError(f"init_weights {path} does not fit this model config ({first})") from None
 
 
 def build_datamodule(data: Mapping[str, Any], sim: Mapping[str, Any]) -> pl.LightningDataModule:
@@ -154,6 +178,8 @@ def train(
     )
     dm = datamodule or build_datamodule(plain["data"], plain.get("sim") or {})
     module = MTLfDModule(plain["model"], plain["aux"], plain.get("optim"), dict(getattr(dm, "data_spec", {})))
+    if plain.get("init_weights") and not resolve_checkpoint(plain.get("ckpt_path"), output_dir):
+        load_initial_weights(module, plain["init_weights"])
     trainer.fit(module, datamodule=dm, ckpt_path=resolve_checkpoint(plain.get("ckpt_path"), output_dir))
     csv_files = [str(lg.metrics_file) for lg in loggers if hasattr(lg, "metrics_file")]
     result = {

@@ -1,0 +1,98 @@
+"""``mtlfd-dagger``: DAgger with the privileged expert, one command (Hydra, ``conf/dagger.yaml``).
+
+    mtlfd-dagger                                  # tiny town, small CNN: BC, then 2 DAgger iterations
+    mtlfd-dagger experiment=drive_cpu             # the CPU recipe
+    mtlfd-dagger hydra.run.dir=<run folder>       # resume a killed run
+
+See :mod:`mtlfd.dagger.loop` for what each iteration does and what lands in the run folder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from mtlfd.paths import config_dir
+
+
+def preflight(cfg: DictConfig) -> None:
+    """Every check that can fail on bad input, before any generation, training or rollout.
+
+    Raises:
+        ValueError / KeyError / FileNotFoundError: one sentence (dagger settings, train config,
+            suite, a start checkpoint that cannot drive the demonstrations' camera).
+    """
+    from mtlfd.dagger.loop import DaggerConfig
+    from mtlfd.plugins import load_all
+    from mtlfd.registries import SUITES
+    from mtlfd.training.train import validate_config
+
+    load_all()
+    settings = DaggerConfig.from_mapping(OmegaConf.to_container(cfg.dagger, resolve=True))
+    validate_config(cfg)
+    sim = OmegaConf.to_container(cfg.sim, resolve=True)
+    suite = SUITES.build(OmegaConf.to_container(cfg.suite, resolve=True), sim=sim)
+    if len(suite) == 0:
+        raise ValueError(f"suite '{suite.name}' has no episodes")
+    if settings.start:
+        check_start_camera(settings.start, sim["sensors"]["rgb"])
+
+
+def check_start_camera(checkpoint: str, camera: Mapping[str, Any]) -> None:
+    """A start checkpoint must have been trained on the camera the rollouts record (size, FOV).
+
+    Raises:
+        CheckpointError: an unreadable checkpoint, or another camera than ``sim.sensors.rgb``.
+    """
+    from mtlfd.eval.policy import CheckpointError, load_checkpoint
+
+    spec = load_checkpoint(checkpoint)["hyper_parameters"].get("data_spec") or {}
+    trained = {"width": spec.get("width"), "height": spec.get("height"),
+               "fov_deg": (spec.get("camera") or {}).get("fov_deg")}  # fmt: skip
+    for key, value in trained.items():
+        if value is not None and key in camera and float(camera[key]) != float(value):
+            raise CheckpointError(
+                f"dagger.start={checkpoint} was trained with camera {key}={value} but the rollouts record "
+                f"sim.sensors.rgb.{key}={camera[key]}; set the sim camera to the checkpoint's"
+            )
+
+
+def headline(rows: list[dict[str, Any]], run: Path) -> str:
+    """One line: the last iteration's success next to the expert's on the same episodes, and the report."""
+    import json
+
+    from mtlfd.dagger.report import expert_counts
+
+    expert = json.loads((run / "expert_eval" / "closed_loop.json").read_text())
+    wins, n = expert_counts(expert)
+    last = rows[-1]
+    return (
+        f"mtlfd-dagger: policy (iteration {last['iteration']}) succeeded {last['successes']}/{last['episodes']}, "
+        f"the expert {wins}/{n} on the same episodes; route completion {last['route_completion']:.2f}; "
+        f"report: {run / 'iterations.md'}"
+    )
+
+
+@hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="dagger")
+def main(cfg: DictConfig) -> float:
+    """Checks everything, runs (or resumes) the DAgger loop, prints the headline; returns the last success."""
+    from mtlfd.dagger.loop import DaggerRun
+    from mtlfd.eval.policy import CheckpointError
+
+    try:
+        preflight(cfg)
+    except (CheckpointError, KeyError, ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"mtlfd-dagger: {err.args[0] if err.args else err}") from None
+    run = Path(HydraConfig.get().runtime.output_dir)
+    rows = DaggerRun(cfg, run, progress=bool(cfg.trainer.get("enable_progress_bar", True)))()
+    print(headline(rows, run))
+    return float(rows[-1]["success"])
+
+
+if __name__ == "__main__":
+    main()

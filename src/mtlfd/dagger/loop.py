@@ -1,0 +1,302 @@
+"""The DAgger loop: train, drive, let the expert label what the policy saw, aggregate, repeat.
+
+Iteration 0 is behaviour cloning on the demonstrations (expert driving with DART noise). Iteration
+``k >= 1`` rolls out iteration ``k-1``'s policy with ``beta[k]`` (see :mod:`mtlfd.dagger.actor`),
+records every visited frame with the expert's clean action as its label into the aggregate, then
+trains on the aggregate (fine-tuning iteration ``k-1``'s weights, or from scratch) and evaluates the
+new policy closed-loop on the suite.
+
+Every phase leaves its result on disk and is skipped when its result is there, so a killed run
+continues where it stopped when the same command is run again on the same run folder:
+
+* rollouts: finished episodes are kept, the missing ones are recorded (atomic episode writes);
+* training: resumes from the iteration's ``last.ckpt`` (``ckpt_path=last``); done when ``summary.json``
+  is written;
+* evaluation: done when ``closed_loop.json`` is written.
+
+The run folder holds ``iterations.csv`` / ``iterations.md`` / ``iterations.png`` (frames added, val
+control MSE, closed-loop success and route completion per iteration), refreshed after every phase.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from mtlfd.dagger import collect
+from mtlfd.dagger.actor import Safety
+
+log = logging.getLogger(__name__)
+
+#: Training modes: continue from the previous iteration's weights, or start over on the aggregate.
+MODES: tuple[str, ...] = ("finetune", "retrain")
+#: Which checkpoint of an iteration drives the next rollouts and is evaluated.
+DRIVE_CHECKPOINTS: tuple[str, ...] = ("last", "best")
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """The ``dagger:`` settings, checked before any work.
+
+    Attributes:
+        beta: beta_k per iteration; ``beta[0]`` must be 1 (iteration 0 is the demonstrations), so the
+            run has ``len(beta)`` iterations.
+        steps: optimiser steps per iteration (one value for all, or one per iteration).
+        episodes: rollouts recorded per iteration k >= 1.
+        max_frames: cap on frames per rollout.
+        seed_base: rollout seeds start here (apart from demonstration and evaluation seeds).
+        mode: ``finetune`` or ``retrain``.
+        drive: ``last`` or ``best``: the checkpoint that drives and is scored.
+        workers: parallel rollout / evaluation processes.
+        safety: takeover rules (``None`` = the policy drives until the env ends the episode).
+        evaluate: score every iteration closed-loop on the suite (else only the last one).
+        start: a trained checkpoint used as iteration 0's policy instead of training one.
+    """
+
+    beta: tuple[float, ...]
+    steps: tuple[int, ...]
+    episodes: int
+    max_frames: int | None
+    seed_base: int
+    mode: str
+    drive: str
+    workers: int
+    safety: Safety | None
+    evaluate: bool = True
+    start: str | None = None
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any]) -> DaggerConfig:
+        """Builds and checks the config.
+
+        Raises:
+            ValueError: one sentence naming the key, the value and what is allowed.
+        """
+        cfg = dict(cfg)
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(cfg) - known)
+        if unknown:
+            raise ValueError(f"unknown dagger settings {unknown}; valid: {', '.join(sorted(known))}")
+        beta = tuple(float(b) for b in _as_list(cfg["beta"]))
+        if not beta or any(not 0.0 <= b <= 1.0 for b in beta):
+            raise ValueError(f"dagger.beta={list(beta)} must be a non-empty list of values in [0, 1]")
+        if beta[0] != 1.0:
+            raise ValueError(
+                f"dagger.beta[0]={beta[0]} must be 1.0: iteration 0 is the expert's demonstrations"
+            )
+        steps = tuple(int(s) for s in _as_list(cfg["steps"]))
+        if len(steps) == 1:
+            steps = steps * len(beta)
+        if len(steps) != len(beta) or any(s < 1 for s in steps):
+            raise ValueError(
+                f"dagger.steps={list(steps)} must be one value >= 1 or one per iteration ({len(beta)})"
+            )
+        for key, allowed in (("mode", MODES), ("drive", DRIVE_CHECKPOINTS)):
+            if cfg[key] not in allowed:
+                raise ValueError(f"dagger.{key}={cfg[key]!r} is not one of {', '.join(allowed)}")
+        for key in ("episodes", "workers"):
+            if int(cfg[key]) < 1:
+                raise ValueError(f"dagger.{key} must be >= 1, got {cfg[key]}")
+        if cfg.get("max_frames") is not None and int(cfg["max_frames"]) < 1:
+            raise ValueError(f"dagger.max_frames must be >= 1 or null, got {cfg['max_frames']}")
+        safety = cfg.get("safety")
+        start = cfg.get("start")
+        if start and not Path(start).is_file():
+            raise FileNotFoundError(f"dagger.start={start} does not exist; pass a .ckpt file or null")
+        return cls(
+            beta=beta,
+            steps=steps,
+            episodes=int(cfg["episodes"]),
+            max_frames=None if cfg.get("max_frames") is None else int(cfg["max_frames"]),
+            seed_base=int(cfg["seed_base"]),
+            mode=str(cfg["mode"]),
+            drive=str(cfg["drive"]),
+            workers=int(cfg["workers"]),
+            safety=None if safety is None else Safety(**dict(safety)),
+            evaluate=bool(cfg.get("evaluate", True)),
+            start=str(start) if start else None,
+        )
+
+
+def _as_list(value: Any) -> list[Any]:
+    return list(value) if isinstance(value, Sequence | list) and not isinstance(value, str) else [value]
+
+
+class DaggerRun:
+    """One DAgger run in a folder (see the module docstring for what lies where).
+
+    Args:
+        cfg: the composed ``conf/dagger.yaml`` (a train config plus ``dagger`` and ``suite``).
+        run_dir: the run folder; rerunning on the same folder resumes.
+        progress: show progress bars.
+    """
+
+    def __init__(self, cfg: DictConfig, run_dir: str | Path, progress: bool = True) -> None:
+        self.cfg = cfg
+        self.run = Path(run_dir)
+        self.progress = progress
+        self.settings = DaggerConfig.from_mapping(OmegaConf.to_container(cfg.dagger, resolve=True))
+        self.rows: list[dict[str, Any]] = []
+
+    # ---- paths ------------------------------------------------------------------------------------
+    def iteration_dir(self, k: int) -> Path:
+        """``RUN/iter_<k>``."""
+        return self.run / f"iter_{k}"
+
+    def checkpoint(self, k: int) -> Path:
+        """The checkpoint of iteration ``k`` that drives and is scored (``dagger.drive``, or ``dagger.start``)."""
+        if k == 0 and self.settings.start:
+            return Path(self.settings.start)
+        return self.iteration_dir(k) / "train" / "checkpoints" / f"{self.settings.drive}.ckpt"
+
+    # ---- phases -----------------------------------------------------------------------------------
+    def prepare(self) -> tuple[Path, Path]:
+        """Makes sure the demonstrations exist (generating them from ``data.generate``) and links them."""
+        from mtlfd.data.generate import ensure_dataset
+
+        data = OmegaConf.to_container(self.cfg.data, resolve=True)
+        sim = OmegaConf.to_container(self.cfg.sim, resolve=True)
+        demos = ensure_dataset(data, sim, progress=self.progress) if data.get("generate") else data["path"]
+        return collect.prepare(self.run, demos, float(data["val_fraction"]))
+
+    def rollouts(self, k: int, data_dir: Path) -> None:
+        """Records iteration ``k``'s rollouts with iteration ``k-1``'s policy (skips finished ones)."""
+        s = self.settings
+        plan = collect.RolloutPlan(
+            iteration=k,
+            beta=s.beta[k],
+            episodes=s.episodes,
+            checkpoint=str(self.checkpoint(k - 1)),
+            seed_base=s.seed_base,
+            max_frames=s.max_frames,
+            safety=None if s.safety is None else vars(s.safety),
+        )
+        collect.collect(data_dir, plan, workers=s.workers, progress=self.progress)
+
+    def train_cfg(self, k: int, data_dir: Path, val_dir: Path) -> DictConfig:
+        """The train config of iteration ``k``: the aggregate, the fixed validation set, its own folder."""
+        s = self.settings
+        cfg = copy.deepcopy(self.cfg)
+        OmegaConf.set_struct(cfg, False)
+        out = self.iteration_dir(k) / "train"
+        cfg.paths.output_dir = str(out)
+        cfg.data.path, cfg.data.val_path, cfg.data.generate = str(data_dir), str(val_dir), None
+        cfg.trainer.max_steps = s.steps[k]
+        cfg.trainer.val_check_interval = min(int(cfg.trainer.val_check_interval), s.steps[k])
+        cfg.ckpt_path = "last"
+        finetune = k > 0 and s.mode == "finetune"
+        cfg.init_weights = str(self.checkpoint(k - 1)) if finetune else None
+        cfg.seed = int(cfg.seed) + k
+        return cfg
+
+    def train(self, k: int, data_dir: Path, val_dir: Path) -> dict[str, Any]:
+        """Trains iteration ``k`` (resuming a killed one); returns its ``summary.json``."""
+        from mtlfd.training.train import train
+
+        if k == 0 and self.settings.start:
+            return {"last_checkpoint": self.settings.start}
+        summary = self.iteration_dir(k) / "train" / "summary.json"
+        if not summary.is_file():
+            train(self.train_cfg(k, data_dir, val_dir))
+        return json.loads(summary.read_text())
+
+    def evaluate(self, k: int | None) -> dict[str, Any]:
+        """Scores iteration ``k``'s policy (``None``: the expert) on the suite; cached in ``closed_loop.json``."""
+        from mtlfd.cli.evaluate import evaluate
+
+        out = self.run / ("expert_eval" if k is None else f"iter_{k}/eval")
+        result = out / "closed_loop.json"
+        if not result.is_file():
+            evaluate(
+                {
+                    "suite": OmegaConf.to_container(self.cfg.suite, resolve=True),
+                    "sim": OmegaConf.to_container(self.cfg.sim, resolve=True),
+                    "policy": "expert",
+                    "checkpoint": None if k is None else str(self.checkpoint(k)),
+                    "expert": None,
+                    "workers": self.settings.workers,
+                    "device": "cpu",
+                    "precision": "32",
+                    "video": False,
+                    "progress": self.progress,
+                    "out_dir": str(out),
+                    "camera_from_checkpoint": True,
+                }
+            )
+        return json.loads(result.read_text())
+
+    # ---- the loop ---------------------------------------------------------------------------------
+    def __call__(self) -> list[dict[str, Any]]:
+        """Runs (or resumes) every iteration; returns the per-iteration rows."""
+        from mtlfd.dagger.report import write_table
+
+        data_dir, val_dir = self.prepare()
+        expert = self.evaluate(None)
+        last = len(self.settings.beta) - 1
+        for k in range(len(self.settings.beta)):
+            if k > 0:
+                self.rollouts(k, data_dir)
+            summary = self.train(k, data_dir, val_dir)
+            if self.settings.evaluate or k == last:
+                self.evaluate(k)
+            self.rows = self._rows(data_dir, k)
+            write_table(self.rows, self.run, expert)
+            log.info("dagger iteration %d done: %s", k, summary.get("last_checkpoint"))
+        return self.rows
+
+    def _found(self, upto: int, relative: str) -> dict[int, dict[str, Any]]:
+        """``{k: parsed RUN/iter_k/<relative>}`` for the iterations up to ``upto`` where that file exists."""
+        paths = {k: self.iteration_dir(k) / relative for k in range(upto + 1)}
+        return {k: json.loads(p.read_text()) for k, p in paths.items() if p.is_file()}
+
+    def _rows(self, data_dir: Path, upto: int) -> list[dict[str, Any]]:
+        """One row per iteration up to ``upto``: data added, training, closed-loop scores."""
+        summaries, closed = (
+            self._found(upto, "train/summary.json"),
+            self._found(upto, "eval/closed_loop.json"),
+        )
+        sources = collect.source_statistics(data_dir)
+        rows, total = [], 0
+        for k in range(upto + 1):
+            added = [r for r in sources if r["iteration"] == k]
+            frames = sum(r["frames"] for r in added)
+            total += frames
+            row: dict[str, Any] = {
+                "iteration": k,
+                "beta": self.settings.beta[k],
+                "episodes_added": sum(r["episodes"] for r in added),
+                "frames_added": frames,
+                "frames_total": total,
+                "policy_fraction": collect.policy_fraction(added),
+                "takeovers": sum(r["takeovers"] for r in added),
+                "steps": 0 if (k == 0 and self.settings.start) else self.settings.steps[k],
+                "val_control_mse": (summaries.get(k, {}).get("metrics") or {}).get("val/control_mse"),
+            }
+            row.update(closed_scores(closed.get(k)))
+            rows.append(row)
+        return rows
+
+
+def closed_scores(results: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Success (count, rate), route completion and driving score of a closed-loop result (NaN if none)."""
+    if results is None:
+        nan = math.nan
+        return {"success": nan, "successes": 0, "episodes": 0, "route_completion": nan, "driving_score": nan}
+    episodes = results["episodes"]
+    n = len(episodes)
+    wins = sum(int(bool(e["success"])) for e in episodes)
+    return {
+        "success": wins / n if n else math.nan,
+        "successes": wins,
+        "episodes": n,
+        "route_completion": sum(float(e["route_completion"]) for e in episodes) / max(n, 1),
+        "driving_score": sum(float(e["driving_score"]) for e in episodes) / max(n, 1),
+    }

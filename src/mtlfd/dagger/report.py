@@ -1,0 +1,128 @@
+"""The per-iteration table and plot of a DAgger run: ``iterations.csv``, ``iterations.md``, ``iterations.png``."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+#: Columns of ``iterations.csv``, in order.
+COLUMNS: tuple[str, ...] = (
+    "iteration", "beta", "episodes_added", "frames_added", "frames_total", "policy_fraction", "takeovers",
+    "steps", "val_control_mse", "successes", "episodes", "success", "success_lo", "success_hi",
+    "route_completion", "driving_score",
+)  # fmt: skip
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The 95% Wilson score interval of a rate: stays inside [0, 1], sensible at 0/n and n/n.
+
+    Returns:
+        ``(low, high)``; ``(nan, nan)`` when ``n == 0``.
+    """
+    if n <= 0:
+        return math.nan, math.nan
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _with_interval(row: Mapping[str, Any]) -> dict[str, Any]:
+    lo, hi = wilson_interval(int(row.get("successes", 0)), int(row.get("episodes", 0)))
+    return {**row, "success_lo": lo, "success_hi": hi}
+
+
+def _fmt(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.4f}" if abs(value) < 0.1 and value != 0 else f"{value:.3f}"
+    return str(value)
+
+
+def markdown(rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None = None) -> str:
+    """The table as markdown, success with its Wilson 95% interval, plus the expert's line."""
+    head = ["iter", "beta", "episodes +", "frames +", "frames", "policy share", "takeovers", "steps",
+            "val control MSE", "success", "route completion", "driving score"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for raw in rows:
+        r = _with_interval(raw)
+        success = (
+            f"{r['successes']}/{r['episodes']} = {r['success']:.2f} [{r['success_lo']:.2f}, {r['success_hi']:.2f}]"
+            if r.get("episodes")
+            else "–"
+        )
+        cells = [r["iteration"], r["beta"], r["episodes_added"], r["frames_added"], r["frames_total"],
+                 r["policy_fraction"], r["takeovers"], r["steps"], r["val_control_mse"], success,
+                 r["route_completion"], r["driving_score"]]  # fmt: skip
+        lines.append("| " + " | ".join(_fmt(c) for c in cells) + " |")
+    text = "\n".join(lines) + "\n"
+    if expert is not None:
+        wins, n = expert_counts(expert)
+        text += f"\nThe expert on the same episodes: {wins}/{n} successes.\n"
+    return text
+
+
+def expert_counts(results: Mapping[str, Any]) -> tuple[int, int]:
+    """``(successes, episodes)`` of a closed-loop result."""
+    episodes = results["episodes"]
+    return sum(int(bool(e["success"])) for e in episodes), len(episodes)
+
+
+def plot(rows: Sequence[Mapping[str, Any]], path: Path, expert: Mapping[str, Any] | None = None) -> Path:
+    """Four panels over iterations: frames added, val control MSE, success (Wilson band), route completion."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [_with_interval(r) for r in rows]
+    ks = [r["iteration"] for r in rows]
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.2))
+    axes[0].bar(ks, [r["frames_added"] for r in rows], color="tab:gray")
+    axes[0].set_title("frames added")
+    axes[1].plot(ks, [_nan(r["val_control_mse"]) for r in rows], "o-")
+    axes[1].set_title("val control MSE (fixed demo val set)")
+    success = [_nan(r["success"]) for r in rows]
+    axes[2].plot(ks, success, "o-", label="policy")
+    axes[2].fill_between(ks, [r["success_lo"] for r in rows], [r["success_hi"] for r in rows], alpha=0.2)
+    if expert is not None:
+        wins, n = expert_counts(expert)
+        axes[2].axhline(wins / max(n, 1), color="k", ls="--", label="expert")
+        axes[2].legend(loc="lower right")
+    axes[2].set_ylim(-0.02, 1.02)
+    axes[2].set_title("closed-loop success (95% Wilson)")
+    axes[3].plot(ks, [_nan(r["route_completion"]) for r in rows], "o-")
+    axes[3].set_ylim(-0.02, 1.02)
+    axes[3].set_title("route completion")
+    for ax in axes:
+        ax.set_xlabel("DAgger iteration")
+        ax.set_xticks(ks)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _nan(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def write_table(
+    rows: Sequence[Mapping[str, Any]], run: str | Path, expert: Mapping[str, Any] | None = None
+) -> dict[str, Path]:
+    """Writes ``iterations.csv``, ``iterations.md`` and ``iterations.png`` into the run folder."""
+    run = Path(run)
+    paths = {"csv": run / "iterations.csv", "markdown": run / "iterations.md", "plot": run / "iterations.png"}
+    with open(paths["csv"], "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow(_with_interval(row))
+    paths["markdown"].write_text("# DAgger iterations\n\n" + markdown(rows, expert))
+    plot(rows, paths["plot"], expert)
+    return paths
