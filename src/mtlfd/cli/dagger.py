@@ -72,7 +72,8 @@ def headline(rows: list[dict[str, Any]], run: Path) -> str:
     wins, n = expert_counts(expert)
     last = rows[-1]
     return (
-        f"mtlfd-dagger: policy (iteration {last['iteration']}) succeeded {last['successes']}/{last['episodes']}, "
+        f"mtlfd-dagger: policy (iteration {last['iteration']}) succeeded "
+        f"{last['successes']}/{last['episodes']}, "
         f"the expert {wins}/{n} on the same episodes; route completion {last['route_completion']:.2f}; "
         f"report: {run / 'iterations.md'}"
     )

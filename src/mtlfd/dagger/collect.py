@@ -47,7 +47,7 @@ def checkpoint_hash(path: str | Path) -> str:
 def _link_dataset(target: Path, source_card: Mapping[str, Any], episodes: Mapping[int, Path]) -> None:
     """Makes ``target`` a dataset made like ``source_card`` whose ``episodes`` are symlinks (idempotent)."""
     store.create_store(target, {k: source_card[k] for k in _IDENTITY if k in source_card})
-    for index, folder in episodes.items():
+    for folder in episodes.values():
         link = target / store.EPISODES / folder.name
         if not link.exists():
             tmp = link.with_name(f".{link.name}.{os.getpid()}")
@@ -236,7 +236,7 @@ def _pool(
 
 
 def source_statistics(root: str | Path) -> list[dict[str, Any]]:
-    """Episodes, frames and policy share per (source, iteration) of a dataset (demonstrations: iteration 0)."""
+    """Episodes, frames and policy share per (source, iteration) of a dataset (demos: iteration 0)."""
     demos = store.DemoStore(root)
     rows: dict[tuple[str, int], dict[str, Any]] = {}
     for index in demos.episodes:
@@ -244,8 +244,8 @@ def source_statistics(root: str | Path) -> list[dict[str, Any]]:
         key = (str(attrs.get("source", "expert")), int(attrs.get("iteration", 0)))
         row = rows.setdefault(
             key,
-            {"source": key[0], "iteration": key[1], "beta": attrs.get("beta", 1.0), "episodes": 0, "frames": 0,
-             "policy_frames": 0, "takeovers": 0},
+            {"source": key[0], "iteration": key[1], "beta": attrs.get("beta", 1.0), "episodes": 0,
+             "frames": 0, "policy_frames": 0, "takeovers": 0},
         )  # fmt: skip
         row["episodes"] += 1
         row["frames"] += int(attrs["frames"])

@@ -152,7 +152,7 @@ class DaggerRun:
         return self.run / f"iter_{k}"
 
     def checkpoint(self, k: int) -> Path:
-        """The checkpoint of iteration ``k`` that drives and is scored (``dagger.drive``, or ``dagger.start``)."""
+        """The checkpoint of iteration ``k`` that drives and is scored (``dagger.drive`` / ``start``)."""
         if k == 0 and self.settings.start:
             return Path(self.settings.start)
         return self.iteration_dir(k) / "train" / "checkpoints" / f"{self.settings.drive}.ckpt"
@@ -209,7 +209,7 @@ class DaggerRun:
         return json.loads(summary.read_text())
 
     def evaluate(self, k: int | None) -> dict[str, Any]:
-        """Scores iteration ``k``'s policy (``None``: the expert) on the suite; cached in ``closed_loop.json``."""
+        """Scores iteration ``k``'s policy (``None``: the expert) on the suite (kept in closed_loop.json)."""
         from mtlfd.cli.evaluate import evaluate
 
         out = self.run / ("expert_eval" if k is None else f"iter_{k}/eval")

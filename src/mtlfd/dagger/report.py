@@ -1,4 +1,4 @@
-"""The per-iteration table and plot of a DAgger run: ``iterations.csv``, ``iterations.md``, ``iterations.png``."""
+"""The per-iteration table and plot of a DAgger run: ``iterations.csv`` / ``.md`` / ``.png``."""
 
 from __future__ import annotations
 
@@ -52,7 +52,8 @@ def markdown(rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None
     for raw in rows:
         r = _with_interval(raw)
         success = (
-            f"{r['successes']}/{r['episodes']} = {r['success']:.2f} [{r['success_lo']:.2f}, {r['success_hi']:.2f}]"
+            f"{r['successes']}/{r['episodes']} = {r['success']:.2f} "
+            f"[{r['success_lo']:.2f}, {r['success_hi']:.2f}]"
             if r.get("episodes")
             else "–"
         )
