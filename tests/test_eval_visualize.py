@@ -8,7 +8,13 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from mtlfd.eval.visualize import FrameInfo, frame_info_from_output, render_frame, write_clip
+from mtlfd.eval.visualize import (
+    FrameInfo,
+    attention_overlay,
+    frame_info_from_output,
+    render_frame,
+    write_clip,
+)
 from mtlfd.names import AFFORDANCES, PRIMITIVES
 
 
@@ -48,6 +54,23 @@ def test_frame_info_from_network_output_denormalises() -> None:
     assert info.affordances[0] == pytest.approx(25.0)  # lead_distance: 0.5 * 50 m
     assert info.primitive_probs == pytest.approx(np.full(len(PRIMITIVES), 0.5))
     assert info.attention["command"].tolist() == [0, 1, 0, 0]
+
+
+def test_spatial_attention_is_drawn_over_the_camera() -> None:
+    """A (h, w) map tints the camera cell it points at; the frame grows a row of thumbnails."""
+    rgb = np.full((36, 64, 3), 128, np.uint8)
+    left = np.zeros((2, 4))
+    left[0, 0] = 1.0  # all weight on the top-left cell
+    overlay = attention_overlay(rgb, left)
+    assert overlay.shape == rgb.shape
+    top_left, bottom_right = overlay[:18, :16].mean((0, 1)), overlay[18:, 48:].mean((0, 1))
+    assert top_left[0] > top_left[2] and bottom_right[2] > bottom_right[0]  # red where attended, blue not
+    maps = {k: left for k in ("speed", "command", "affordances", "primitives")}
+    spatial, slots = render_frame(_info(attention=maps)), render_frame(_info())
+    assert spatial.shape[1] == slots.shape[1] and spatial.shape[0] > slots.shape[0]
+    right = np.zeros((2, 4))
+    right[1, 3] = 1.0
+    assert not np.array_equal(spatial, render_frame(_info(attention={**maps, "command": right})))
 
 
 @pytest.mark.parametrize("suffix", [".gif", ".mp4"])

@@ -2,10 +2,13 @@
 
 Each video frame is the camera image (scaled up) with, beside it, the predicted vs true affordances
 (raw units), the predicted primitive probabilities, and below it the command, the controls (predicted
-and, when known, the expert's) and the weights of both attention stages as heat strips — speed and
-command attending over the image feature slots, predicted affordances and primitives attending over
-the observation feature. That is the paper's transparency claim made visible: you can watch which
-feature slots the command selects at a junction.
+and, when known, the expert's) and the weights of both attention stages — speed and command
+attending over the image, predicted affordances and primitives attending over the observation. Slot
+attention (``fusion=attention``, (K,) weights per stage) is drawn as heat strips; spatial attention
+(``fusion=spatial_attention``, (h, w) maps over the encoder grid) is drawn *over the camera image*, one
+thumbnail per stage, each grid cell tinted by its weight relative to uniform (blue: below, red: twice
+uniform or more). That is the paper's transparency claim made visible: you can watch where in the
+image the command looks at a junction.
 
 Used by ``mtlfd-evaluate ... video=true`` (closed-loop rollouts) and by :class:`AttentionClipCallback`
 (a short clip of the validation sequence at every validation epoch).
@@ -53,7 +56,8 @@ class FrameInfo:
         affordances: (13,) predicted affordances in raw units (m, m/s, fractions).
         true_affordances: (13,) ground truth in raw units; ``affordance_mask`` (13,) marks valid entries.
         primitive_probs: (8,) sigmoid of the primitive logits.
-        attention: stage name -> (K,) weights (a concat network has none).
+        presence_probs: (13,) predicted presence probabilities (networks with presence heads).
+        attention: stage name -> (K,) slot weights or (h, w) spatial map (a concat network has none).
     """
 
     rgb: np.ndarray
@@ -65,6 +69,7 @@ class FrameInfo:
     true_affordances: np.ndarray | None = None
     affordance_mask: np.ndarray | None = None
     primitive_probs: np.ndarray | None = None
+    presence_probs: np.ndarray | None = None
     attention: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
@@ -81,16 +86,22 @@ def frame_info_from_output(
         return array[index]
 
     attention = {k: row(v) for k, v in (output.get("attention") or {}).items() if v is not None}
+    presence = output.get("presence_logits")
     return FrameInfo(
         rgb=rgb,
         command=int(command),
         speed=float(speed),
         controls=row(output["controls"]),
         affordances=row(output["affordances"]) * np.asarray(affordance_scales()),
-        primitive_probs=1.0 / (1.0 + np.exp(-row(output["primitive_logits"]))),
+        primitive_probs=_sigmoid(row(output["primitive_logits"])),
+        presence_probs=None if presence is None else _sigmoid(row(presence)),
         attention=attention,
         **truth,
     )
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
 
 
 def _text(img: np.ndarray, text: str, x: int, y: int, color: tuple[int, int, int] = _WHITE) -> None:
@@ -131,7 +142,9 @@ def _affordance_panel(panel: np.ndarray, info: FrameInfo, y: int) -> int:
     for i, name in enumerate(AFFORDANCES):
         _text(panel, name, 6, y)
         if info.affordances is not None:
-            _text(panel, f"{info.affordances[i]:6.1f}", 175, y, _ORANGE)
+            # an object the presence head thinks absent: its value is shown grey
+            absent = info.presence_probs is not None and info.presence_probs[i] < 0.5
+            _text(panel, f"{info.affordances[i]:6.1f}", 175, y, _GREY if absent else _ORANGE)
         if info.true_affordances is not None:
             valid = info.affordance_mask is None or bool(info.affordance_mask[i])
             _text(panel, f"{info.true_affordances[i]:6.1f}" if valid else "   -", 230, y, _GREEN)
@@ -172,7 +185,9 @@ def _bottom_panel(width: int, info: FrameInfo) -> np.ndarray:
     for key in ATTENTION_KEYS:
         stage = "1" if key in ("speed", "command") else "2"
         _text(panel, f"attn{stage} {key}", 6, y)
-        if key in info.attention:
+        if key in info.attention and np.ndim(info.attention[key]) == 2:
+            _text(panel, "(spatial map: drawn over the camera below)", 120, y, _GREY)
+        elif key in info.attention:
             _heat_strip(panel, 120, y, width - 130, info.attention[key])
         else:
             _text(panel, "(no attention in this fusion)", 120, y, _GREY)
@@ -180,8 +195,38 @@ def _bottom_panel(width: int, info: FrameInfo) -> np.ndarray:
     return panel
 
 
+def attention_overlay(rgb: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The camera image (H, W, 3) uint8 with an (h, w) attention map blended over it.
+
+    Each grid cell covers its share of the image (nearest-neighbour, so the cells stay visible) and is
+    coloured by ``weight * h * w / 2`` clipped to [0, 1] (JET): uniform attention is mid-scale (green),
+    blue below it, red at twice uniform or more.
+    """
+    weights = np.asarray(weights, dtype=np.float32)
+    level = np.clip(weights * weights.size / 2.0, 0.0, 1.0)
+    heat = cv2.resize(level, (rgb.shape[1], rgb.shape[0]), interpolation=cv2.INTER_NEAREST)
+    colour = cv2.applyColorMap((heat * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
+    return (0.55 * rgb.astype(np.float32) + 0.45 * colour).astype(np.uint8)
+
+
+def _spatial_row(cam: np.ndarray, info: FrameInfo, width: int) -> np.ndarray | None:
+    """One thumbnail per stage with a spatial map: the camera with that map over it, labelled."""
+    keys = [k for k in ATTENTION_KEYS if k in info.attention and np.ndim(info.attention[k]) == 2]
+    if not keys:
+        return None
+    thumb_w = width // len(ATTENTION_KEYS)
+    thumb_h = int(cam.shape[0] * thumb_w / cam.shape[1])
+    row = np.full((thumb_h + _ROW + 4, width, 3), 25, np.uint8)
+    small = cv2.resize(cam, (thumb_w, thumb_h), interpolation=cv2.INTER_AREA)
+    for i, key in enumerate(keys):
+        row[_ROW + 4 :, i * thumb_w : (i + 1) * thumb_w] = attention_overlay(small, info.attention[key])
+        _text(row, f"attn {key}", i * thumb_w + 6, _ROW)
+    return row
+
+
 def render_frame(info: FrameInfo, scale: float | None = None) -> np.ndarray:
-    """One overlay frame, (H', W', 3) uint8 RGB: camera (scaled to >= 480 px wide) + labels + controls."""
+    """One overlay frame, (H', W', 3) uint8 RGB: camera (scaled to >= 480 px wide) + labels + controls,
+    and a row of camera thumbnails with the spatial attention maps over them when there are any."""
     rgb = np.ascontiguousarray(info.rgb[..., :3], dtype=np.uint8)
     scale = scale or max(2.0, 480.0 / rgb.shape[1])  # small training cameras still read at 480 px
     cam = cv2.resize(
@@ -194,7 +239,11 @@ def render_frame(info: FrameInfo, scale: float | None = None) -> np.ndarray:
     top = np.full((side.shape[0], cam.shape[1] + side.shape[1], 3), 25, np.uint8)
     top[: cam.shape[0], : cam.shape[1]] = cam
     top[:, cam.shape[1] :] = side
-    return np.concatenate([top, _bottom_panel(top.shape[1], info)], axis=0)
+    parts = [top, _bottom_panel(top.shape[1], info)]
+    spatial = _spatial_row(cam, info, top.shape[1])
+    if spatial is not None:
+        parts.append(spatial)
+    return np.concatenate(parts, axis=0)
 
 
 def write_clip(frames: Sequence[np.ndarray], path: str | Path, fps: float = 6.0) -> Path:
