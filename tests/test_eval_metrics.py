@@ -7,7 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from mtlfd.eval.metrics import PENALTIES, EpisodeMetrics, StepFacts, aggregate, mean_ci95, t_quantile_975
+from mtlfd.eval.metrics import (
+    PENALTIES,
+    EpisodeMetrics,
+    StepFacts,
+    aggregate,
+    bootstrap_interval,
+    format_interval,
+    mean_ci95,
+    paired_difference,
+    t_quantile_975,
+    wilson_interval,
+)
 
 
 def _drive(steps: list[StepFacts]) -> dict[str, float]:
@@ -103,8 +114,37 @@ def test_aggregate_averages_within_seed_then_over_seeds() -> None:
     per_seed = [0.5, 1.0, 1.0]
     assert straight["success"]["mean"] == pytest.approx(np.mean(per_seed))
     assert straight["success"]["ci95"] == pytest.approx(mean_ci95(per_seed)[1])
+    # the interval shown for a rate is Wilson's over the 4 episodes (3 successes), inside [0, 1]
+    assert (straight["success"]["low"], straight["success"]["high"]) == pytest.approx(wilson_interval(3, 4))
+    assert 0.0 <= straight["route_completion"]["low"] <= straight["route_completion"]["high"] <= 1.0
     overall = table[-1]
     assert overall["task"] == "all" and overall["n_episodes"] == 7
     assert overall["success"]["mean"] == pytest.approx(np.mean([1 / 3, 0.5, 0.5]))
     with pytest.raises(ValueError, match="no episodes"):
         aggregate([])
+
+
+def test_rate_intervals_stay_inside_unit_interval() -> None:
+    # the t-interval over three seeds of 0/1 outcomes reads 0.667 +- 1.434; Wilson stays in [0, 1]
+    assert mean_ci95([1.0, 1.0, 0.0])[1] == pytest.approx(1.434, abs=1e-3)
+    low, high = wilson_interval(2, 3)
+    assert 0.0 <= low < 2 / 3 < high <= 1.0
+    assert wilson_interval(0, 30)[0] == 0.0 and wilson_interval(30, 30)[1] == 1.0
+    # the textbook value: 8 of 10 -> [0.490, 0.943]
+    assert wilson_interval(8, 10) == pytest.approx((0.4902, 0.9433), abs=1e-3)
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+    scores = [0.0] * 5 + [1.0] * 5
+    low, high = bootstrap_interval(scores)
+    assert 0.0 <= low < 0.5 < high <= 1.0 and bootstrap_interval(scores) == (low, high)  # seeded
+    assert format_interval({"mean": 0.5, "low": low, "high": high}).startswith("0.500 [")
+    assert format_interval({"mean": 0.5, "low": math.nan, "high": math.nan}) == "0.500"
+
+
+def test_paired_difference_on_known_values() -> None:
+    d = paired_difference([1.0, 2.0, 3.0], [2.0, 2.5, 3.5])  # differences -1, -0.5, -0.5
+    assert d["mean"] == pytest.approx(-2 / 3)
+    half = t_quantile_975(2) * np.std([-1, -0.5, -0.5], ddof=1) / math.sqrt(3)
+    assert (d["low"], d["high"]) == pytest.approx((-2 / 3 - half, -2 / 3 + half))
+    assert (d["n"], d["negative"], d["positive"]) == (3, 3, 0)
+    with pytest.raises(ValueError, match="equal lengths"):
+        paired_difference([1.0], [1.0, 2.0])

@@ -71,7 +71,7 @@ def test_expert_drives_straight_routes_to_the_goal(tmp_path: Path) -> None:
     assert overall["n_seeds"] == 3 and overall["success"]["mean"] == 1.0
     js, md = write_results(results, tmp_path)
     assert json.loads(js.read_text())["aggregate"][-1]["driving_score"]["mean"] == pytest.approx(1.0)
-    assert "| straight | empty | train | 3 | 3 | 1.000 ± 0.000 |" in md.read_text()
+    assert "| straight | empty | train | 3 | 3 | 1.000 [0.439, 1.000] |" in md.read_text()  # Wilson, 3/3
 
 
 def test_same_suite_checkpoint_and_seed_give_same_scores(small_camera_ckpt: Path) -> None:

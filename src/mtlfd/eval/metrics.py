@@ -192,18 +192,84 @@ def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
     return float(x.mean()), float(half)
 
 
+#: Scores that are 0/1 outcomes per episode: their interval is Wilson's over episodes.
+BINARY_KEYS: tuple[str, ...] = ("success",)
+#: Scores in [0, 1] per episode: their interval is a percentile bootstrap over episodes.
+BOUNDED_KEYS: tuple[str, ...] = (
+    "route_completion",
+    "driving_score",
+    "infraction_penalty",
+    "opposite_lane_time_frac",
+    "sidewalk_time_frac",
+)
+_Z975 = 1.959964
+
+
+def wilson_interval(successes: float, n: int) -> tuple[float, float]:
+    """95% Wilson score interval of a proportion ``successes / n``; always inside [0, 1].
+
+    Unlike a normal or Student-t interval it stays sensible at 0/n and n/n and for small n (it is
+    what a rate over a few dozen episodes needs). ``(nan, nan)`` for ``n == 0``.
+    """
+    if n <= 0:
+        return float("nan"), float("nan")
+    p, z2 = successes / n, _Z975**2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = _Z975 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def bootstrap_interval(values: Sequence[float], resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
+    """95% percentile-bootstrap interval of the mean of ``values`` (resampled with replacement).
+
+    The bounds are means of resamples, so they never leave the values' range: a [0, 1] score keeps a
+    [0, 1] interval. Deterministic for a given ``seed``; ``(nan, nan)`` for no values.
+    """
+    x = np.asarray(values, dtype=np.float64)
+    if x.size == 0:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
+    low, high = np.quantile(means, [0.025, 0.975])
+    return float(low), float(high)
+
+
+def paired_difference(a: Sequence[float], b: Sequence[float]) -> dict[str, float]:
+    """Paired differences ``a_i - b_i`` (e.g. two variants on the same seeds): mean, 95% t-interval
+    (``low``, ``high``; NaN for one pair), ``n`` and the sign count (``negative``, ``positive``).
+
+    Raises:
+        ValueError: for sequences of different lengths or no pairs.
+    """
+    if len(a) != len(b):
+        raise ValueError(f"paired values need equal lengths, got {len(a)} and {len(b)}")
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    mean, half = mean_ci95(d)
+    return {
+        "mean": mean,
+        "low": mean - half,
+        "high": mean + half,
+        "n": int(d.size),
+        "negative": int((d < 0).sum()),
+        "positive": int((d > 0).sum()),
+    }
+
+
 def aggregate(
     episodes: Iterable[Mapping[str, object]], group_by: Sequence[str] = ("task", "traffic", "town")
 ) -> list[dict[str, object]]:
-    """Mean and 95% CI over seeds, per group of episodes and over all of them.
+    """Mean and 95% CI, per group of episodes and over all of them.
 
     Each episode row holds its ``seed``, the ``group_by`` keys and the :data:`SCORE_KEYS`. Episodes are
-    first averaged within a seed, then the per-seed means are averaged with a t-interval over seeds
-    (the seeds are the independent repetitions; episodes of one seed share its traffic draws).
+    first averaged within a seed, then the per-seed means are averaged; ``ci95`` is the t-interval
+    half-width over seeds (the seeds are the independent repetitions). ``low`` / ``high`` are the
+    interval to show: Wilson over episodes for 0/1 outcomes (:data:`BINARY_KEYS`), a bootstrap over
+    episodes for [0, 1] scores (:data:`BOUNDED_KEYS`) — both stay inside [0, 1], where a t-interval
+    over three seeds gives nonsense such as 0.667 ± 1.434 — and ``mean ± ci95`` for the rest.
 
     Returns:
         One row per group (plus a final ``"all"`` row): the group keys, ``n_seeds``, ``n_episodes`` and
-        ``{metric: {"mean": m, "ci95": h}}`` for every score.
+        ``{metric: {"mean": m, "ci95": h, "low": l, "high": u}}`` for every score.
     """
     rows = list(episodes)
     if not rows:
@@ -228,8 +294,23 @@ def _seed_stats(rows: Sequence[Mapping[str, object]]) -> dict[str, object]:
     for key in SCORE_KEYS:
         per_seed = [float(np.mean([float(r[key]) for r in members])) for members in by_seed.values()]
         mean, half = mean_ci95(per_seed)
-        stats[key] = {"mean": mean, "ci95": half}
+        values = [float(r[key]) for r in rows]
+        if key in BINARY_KEYS:
+            low, high = wilson_interval(sum(values), len(values))
+        elif key in BOUNDED_KEYS:
+            low, high = bootstrap_interval(values)
+        else:
+            low, high = mean - half, mean + half
+        stats[key] = {"mean": mean, "ci95": half, "low": low, "high": high}
     return stats
+
+
+def format_interval(stat: Mapping[str, float], digits: int = 3) -> str:
+    """``mean [low, high]`` of an :func:`aggregate` entry (just the mean when the interval is NaN)."""
+    mean, low, high = stat["mean"], stat.get("low", float("nan")), stat.get("high", float("nan"))
+    if math.isnan(low) or math.isnan(high):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
 def episode_row(meta: Mapping[str, object], metrics: EpisodeMetrics) -> dict[str, object]:
@@ -238,13 +319,19 @@ def episode_row(meta: Mapping[str, object], metrics: EpisodeMetrics) -> dict[str
 
 
 __all__ = [
+    "BINARY_KEYS",
+    "BOUNDED_KEYS",
     "COLLISION_KINDS",
     "PENALTIES",
     "SCORE_KEYS",
     "EpisodeMetrics",
     "StepFacts",
     "aggregate",
+    "bootstrap_interval",
     "episode_row",
+    "format_interval",
     "mean_ci95",
+    "paired_difference",
     "t_quantile_975",
+    "wilson_interval",
 ]

@@ -10,7 +10,6 @@ seed give the same scores whatever the number of workers.
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -22,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from mtlfd.eval import simlink
-from mtlfd.eval.metrics import EpisodeMetrics, aggregate, episode_row
+from mtlfd.eval.metrics import EpisodeMetrics, aggregate, episode_row, format_interval
 from mtlfd.eval.suites import EpisodeSpec, Suite, timeout_s
 
 #: Env seeds tried when looking for a route of the task's shape (straight routes are ~2% of random
@@ -273,7 +272,8 @@ class _progress:
 
 
 def markdown_table(results: Mapping[str, Any], keys: Sequence[str] | None = None) -> str:
-    """The aggregate as a markdown table: one row per (task, traffic, town) + ``all``, mean ± 95% CI."""
+    """The aggregate as a markdown table: one row per (task, traffic, town) + ``all``, mean [95% CI]
+    (:func:`mtlfd.eval.metrics.aggregate`: rates' intervals stay inside [0, 1])."""
     keys = keys or (
         "success", "route_completion", "driving_score", "collision_vehicle", "collision_pedestrian",
         "collision_static", "opposite_lane_time_frac", "sidewalk_time_frac", "infractions_per_km",
@@ -289,9 +289,7 @@ def markdown_table(results: Mapping[str, Any], keys: Sequence[str] | None = None
             str(row["n_seeds"]),
             str(row["n_episodes"]),
         ]
-        for key in keys:
-            mean, half = row[key]["mean"], row[key]["ci95"]
-            cells.append(f"{mean:.3f}" if math.isnan(half) else f"{mean:.3f} ± {half:.3f}")
+        cells += [format_interval(row[key]) for key in keys]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -306,7 +304,8 @@ def write_results(
     js.write_text(json.dumps(results, indent=2, default=_json_default))
     title = f"# Closed loop: {results['policy']} on suite `{results['suite']}`\n\n"
     note = (
-        f"\nmean ± 95% CI over seeds; {len(results['episodes'])} episodes, {results['wall_s']:.0f} s wall.\n"
+        f"\nmean [95% CI]: Wilson (success) or bootstrap ([0, 1] scores) over episodes, t over seeds "
+        f"otherwise; {len(results['episodes'])} episodes, {results['wall_s']:.0f} s wall.\n"
     )
     md.write_text(title + markdown_table(results) + note)
     return js, md
