@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
+import imageio.v3 as iio
 import numpy as np
 import pytest
 
@@ -112,3 +114,112 @@ def test_helpers() -> None:
     assert split_variant([], keep) == ("default", "0")
     cols = ["val_control_mse_brake", "val_control_mse", "val_primitive_exact_match"]
     assert find_column(cols, [r"^val.*control.*mse(?!.*(brake))"]) == "val_control_mse"
+
+
+def _write_curves(job_dir: Path, overrides: dict[str, object], columns: dict[str, list[float]]) -> None:
+    """A job folder whose metrics.csv logs ``columns`` (name -> values) at steps 10, 20, ..."""
+    (job_dir / ".hydra").mkdir(parents=True)
+    (job_dir / ".hydra" / "overrides.yaml").write_text("".join(f"- {k}={v}\n" for k, v in overrides.items()))
+    csv_dir = job_dir / "csv" / "version_0"
+    csv_dir.mkdir(parents=True)
+    n = len(next(iter(columns.values())))
+    with (csv_dir / "metrics.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, ["step", *columns])
+        writer.writeheader()
+        for i in range(n):
+            writer.writerow({"step": 10 * (i + 1), **{k: v[i] for k, v in columns.items()}})
+
+
+def test_convergence_numbers_on_known_curves(tmp_path: Path) -> None:
+    from mtlfd.eval.report import area_under_curve, convergence, steps_to_reach
+
+    root = tmp_path / "grid"
+    fast, slow = [1.0, 0.5, 0.2, 0.1, 0.1], [1.0, 0.8, 0.6, 0.4, 0.3]
+    _write_curves(root / "0", {"fusion": "attention", "seed": 0}, {"val/control_mse": fast})
+    _write_curves(root / "1", {"fusion": "concat", "seed": 0}, {"val/control_mse": slow})
+    conv = convergence(load_jobs(root))
+    assert conv["target"] == pytest.approx(0.11) and conv["range"] == (10.0, 50.0)
+    by_job = {Path(k).name: v for k, v in conv["jobs"].items()}
+    assert by_job["0"]["steps_to_target"] == 40.0  # first step at or below 1.1 x the grid's best
+    assert by_job["1"]["steps_to_target"] == math.inf  # never gets there
+    assert by_job["0"]["auc_control_mse"] == pytest.approx(13.5 / 40)  # trapezoids over 10..50
+    assert by_job["1"]["auc_control_mse"] == pytest.approx(24.5 / 40)
+    steps = np.array([0.0, 10.0])
+    assert area_under_curve(steps, np.array([0.0, 1.0]), 0.0, 5.0) == pytest.approx(0.25)
+    assert steps_to_reach(steps, np.array([2.0, 1.0]), 1.5) == 10.0
+    out = write_report(root, tmp_path / "report")
+    assert "never (0/1 reached)" in out["markdown"].read_text()
+    assert json.loads(out["json"].read_text())["rows"][1]["steps_to_target"] == [None]  # strict JSON
+
+
+def _paired_grid(root: Path) -> None:
+    finals = {
+        ("attention", "full"): [0.5, 0.6, 0.7],
+        ("concat", "full"): [0.6, 0.8, 1.0],  # full - no-attention: -0.1, -0.2, -0.3
+        ("attention", "none"): [0.6, 0.71, 0.82],  # full - no-aux: -0.1, -0.11, -0.12
+        ("concat", "none"): [0.7, 0.8, 0.9],
+    }
+    job = 0
+    for (fusion, aux), values in finals.items():
+        for seed, value in enumerate(values):
+            columns = {"val/control_mse": [value] * 3, "val/primitive_accuracy": [0.5, 0.6, 0.7]}
+            _write_curves(root / str(job), {"fusion": fusion, "aux": aux, "seed": seed}, columns)
+            job += 1
+
+
+def test_paired_differences_call_the_ordering_or_undecided(tmp_path: Path) -> None:
+    from mtlfd.eval.metrics import t_quantile_975
+    from mtlfd.eval.report import paired_rows
+
+    root = tmp_path / "grid"
+    _paired_grid(root)
+    rows = {(r["contrast"], r["metric"]): r for r in paired_rows(load_jobs(root))}
+    no_attention = rows[("full − no-attention", "final_control_mse")]
+    assert no_attention["mean"] == pytest.approx(-0.2)
+    half = t_quantile_975(2) * 0.1 / math.sqrt(3)  # sd of (-0.1, -0.2, -0.3) is 0.1
+    assert (no_attention["low"], no_attention["high"]) == pytest.approx((-0.2 - half, -0.2 + half))
+    assert (no_attention["negative"], no_attention["positive"]) == (3, 0)
+    assert no_attention["call"] == "undecided"  # the interval [-0.45, 0.05] holds 0
+    no_aux = rows[("full − no-aux", "final_control_mse")]
+    assert no_aux["mean"] == pytest.approx(-0.11) and no_aux["call"] == "a better"
+    assert rows[("full − no-aux", "final_primitive_acc")]["call"] == "undecided"  # identical curves
+    assert ("fusion: attention − concat at aux=none", "final_control_mse") in rows
+    table = write_report(root, tmp_path / "report")["markdown"].read_text()
+    assert "| full − no-aux | final_control_mse | 3 | -0.1100 [" in table and "| 3 / 0 | a better |" in table
+
+
+def test_rates_get_intervals_inside_unit_interval(tmp_path: Path) -> None:
+    from mtlfd.eval.metrics import wilson_interval
+    from mtlfd.eval.report import chance_level
+
+    root = tmp_path / "grid"
+    chance = {"val/primitive_chance_exact": [0.4] * 3, "val/primitive_chance_label_accuracy": [0.8] * 3}
+    for seed, (success, accuracy) in enumerate([(1.0, 0.9), (1.0, 1.0), (0.0, 1.0)]):
+        columns = {
+            "val/control_mse": [0.3, 0.2, 0.1],
+            "val/primitive_accuracy": [0.5, 0.6, accuracy],
+            "val/primitive_label_accuracy": [0.9, 0.95, 0.99],
+            "val/primitive_f1": [0.2, 0.3, 0.4],
+            **chance,
+        }
+        _write_curves(root / str(seed), {"fusion": "attention", "seed": seed}, columns)
+        episode = {"success": success, "driving_score": success, "route_completion": 1.0}
+        aggregate = {
+            k: {"mean": success, "ci95": math.nan} for k in ("success", "route_completion", "driving_score")
+        }
+        aggregate["infractions_per_km"] = {"mean": 2.0, "ci95": math.nan}
+        (root / str(seed) / "closed_loop.json").write_text(
+            json.dumps({"aggregate": [aggregate], "episodes": [episode]})
+        )
+    jobs = load_jobs(root)
+    assert chance_level(jobs, "chance_exact") == pytest.approx(0.4)
+    out = write_report(root, tmp_path / "report")
+    table = out["markdown"].read_text()
+    low, high = wilson_interval(2, 3)
+    assert f"0.667 [{low:.3f}, {high:.3f}]" in table  # success over the 3 pooled episodes, not 0.667 ± 1.434
+    assert "1.434" not in table
+    assert "| 0.967 [0.823, 1.000] |" in table  # t over seeds would reach 1.110: clipped to [0, 1]
+    figure = iio.imread(next(p for p in out["plots"] if p.name == "primitive_acc.png"))
+    assert (
+        figure.shape[1] == 2304
+    )  # 3 x 6.4 in x 120 dpi: three panels: exact match, per-label accuracy, macro-F1

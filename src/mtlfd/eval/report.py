@@ -1,11 +1,24 @@
-"""The ablation report: a Hydra multirun folder -> the paper's Figure 3 plots + a markdown table.
+"""The ablation report: a Hydra multirun folder -> the paper's Figure 3 plots + markdown tables.
 
 A multirun folder (``python train.py -m fusion=attention,concat aux=full,none seed=0,1,2``) holds one
 folder per job with ``.hydra/overrides.yaml`` and a Lightning CSV ``metrics.csv``. Jobs whose
 overrides differ only in ``seed`` are one *variant*; each variant becomes one line of each plot (mean
 over seeds) with a band from the lowest to the highest seed, as in the paper's Figure 3 (validation
-control MSE vs step, primitive accuracy vs step). Closed-loop scores are added per variant when a job
-folder holds a ``closed_loop.json`` written by ``mtlfd-evaluate``.
+control MSE vs step, primitive accuracy vs step; the primitive figure adds mean per-label accuracy and
+macro-F1, with the label prior's chance level as a dashed line). Closed-loop scores are added per
+variant when a job folder holds a ``closed_loop.json`` written by ``mtlfd-evaluate``.
+
+The paper's claims are tested as numbers:
+
+* **lower control MSE**: per-seed *paired* differences between variants that differ in one choice
+  (:data:`CONTRASTS`; e.g. full − no-attention = ``fusion: attention − concat`` at ``aux=full``), with
+  a 95% t-interval over the seed pairs, the sign count, and a call ("lower" / "higher" when the
+  interval excludes 0, else "undecided");
+* **converges faster**: steps until val control MSE first reaches 1.1 x the best value any job of the
+  grid reached (one target for all, so "reached" means the same level), and the area under the val
+  control MSE curve over the step range every job covers, divided by that range (a mean MSE);
+* **rates** (success, accuracies) are shown with intervals inside [0, 1]: Wilson / bootstrap over
+  closed-loop episodes, and the t-interval over seeds clipped to [0, 1] for validation accuracies.
 """
 
 from __future__ import annotations
@@ -21,7 +34,14 @@ from typing import Any
 
 import numpy as np
 
-from mtlfd.eval.metrics import mean_ci95
+from mtlfd.eval.metrics import (
+    BINARY_KEYS,
+    BOUNDED_KEYS,
+    bootstrap_interval,
+    mean_ci95,
+    paired_difference,
+    wilson_interval,
+)
 from mtlfd.names import CONTROLS, PRIMITIVES
 
 _PER_CONTROL = "|".join(CONTROLS)
@@ -38,6 +58,45 @@ CURVES: dict[str, tuple[str, tuple[str, ...]]] = {
         "validation primitive accuracy (exact match)",
         (r"^val[/_]primitive[/_]?acc(uracy)?$", rf"^val.*primitive.*(exact|acc)(?!.*({_PER_PRIMITIVE}))"),
     ),
+}
+
+#: Curves read beside :data:`CURVES` (drawn in the primitive figure, not on their own): exact names only.
+EXTRA_CURVES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "primitive_label_acc": ("mean per-label accuracy", (r"^val[/_]primitive[/_]label[/_]accuracy$",)),
+    "primitive_f1": ("macro-F1", (r"^val[/_]primitive[/_]f1$",)),
+    "chance_exact": ("chance (exact)", (r"^val[/_]primitive[/_]chance[/_]exact$",)),
+    "chance_label_acc": ("chance (per label)", (r"^val[/_]primitive[/_]chance[/_]label[/_]accuracy$",)),
+}
+#: Panels of the primitive figure: curve key -> the chance curve drawn as its dashed line (or None).
+PRIMITIVE_PANELS: dict[str, str | None] = {
+    "primitive_acc": "chance_exact",
+    "primitive_label_acc": "chance_label_acc",
+    "primitive_f1": None,
+}
+#: "Converged" = val control MSE <= this factor x the best value of the whole grid.
+CONVERGENCE_FACTOR = 1.1
+#: One-choice contrasts (key, a, b) reported as paired differences a - b over common seeds.
+CONTRASTS: tuple[tuple[str, str, str], ...] = (
+    ("fusion", "attention", "concat"),
+    ("aux", "full", "none"),
+    ("fusion", "spatial_attention", "attention"),
+    ("fusion", "spatial_attention", "concat"),
+    ("fusion", "attention", "concat_wide"),
+)
+#: The paper's names of two contrasts: (key, a, b, the other overrides) -> name.
+PAPER_CONTRASTS: dict[tuple[str, str, str, str], str] = {
+    ("fusion", "attention", "concat", "aux=full"): "full − no-attention",
+    ("aux", "full", "none", "fusion=attention"): "full − no-aux",
+}
+#: Per-job numbers compared in pairs (summary row key -> lower is better?).
+PAIRED_METRICS: dict[str, bool] = {
+    "final_control_mse": True,
+    "best_control_mse": True,
+    "auc_control_mse": True,
+    "steps_to_target": True,
+    "final_primitive_acc": False,
+    "success": False,
+    "driving_score": False,
 }
 
 CLOSED_LOOP_FILE = "closed_loop.json"
@@ -57,6 +116,7 @@ class Job:
     seed: str
     curves: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # key -> (steps, values)
     closed_loop: dict[str, float] = field(default_factory=dict)
+    episodes: list[dict[str, Any]] = field(default_factory=list)  # closed-loop episode rows
 
 
 def read_overrides(job_dir: Path) -> list[str]:
@@ -143,7 +203,7 @@ def read_curves(
         rows = list(csv.DictReader(f))
     names = list(rows[0]) if rows else []
     curves = {}
-    for key, (_, patterns) in CURVES.items():
+    for key, (_, patterns) in {**CURVES, **EXTRA_CURVES}.items():
         column = (columns or {}).get(key) or find_column(names, patterns)
         if column is None or column not in names:
             continue
@@ -183,8 +243,10 @@ def load_jobs(root: str | Path, columns: Mapping[str, str | None] | None = None)
         job = Job(job_dir, variant, seed, read_curves(csvs[-1], columns))
         closed = job_dir / CLOSED_LOOP_FILE
         if closed.is_file():
-            overall = json.loads(closed.read_text())["aggregate"][-1]
+            scored = json.loads(closed.read_text())
+            overall = scored["aggregate"][-1]
             job.closed_loop = {k: float(overall[k]["mean"]) for k in CLOSED_LOOP_KEYS}
+            job.episodes = list(scored.get("episodes") or [])
         if job.curves:
             jobs.append(job)
     if not jobs:
@@ -214,78 +276,310 @@ def seed_band(jobs: Sequence[Job], key: str) -> tuple[np.ndarray, np.ndarray, np
     return steps, values.mean(0), values.min(0), values.max(0)
 
 
+def _draw_variants(ax: Any, groups: Mapping[str, Sequence[Job]], key: str) -> bool:
+    """One mean line + min..max band per variant on ``ax``; False when no variant has the curve."""
+    drawn = False
+    for variant, members in groups.items():
+        band = seed_band(members, key)
+        if band is None:
+            continue
+        steps, mean, low, high = band
+        (line,) = ax.plot(steps, mean, label=f"{variant} (n={len(members)})")
+        ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+        drawn = True
+    return drawn
+
+
+def chance_level(jobs: Sequence[Job], key: str) -> float | None:
+    """The median over jobs of a chance curve's last value (all jobs share the validation labels)."""
+    values = [float(j.curves[key][1][-1]) for j in jobs if key in j.curves]
+    return float(np.median(values)) if values else None
+
+
 def plot_figure3(jobs: Sequence[Job], out_dir: Path) -> list[Path]:
-    """Writes one PNG per Figure 3 curve (``<key>.png``) and returns their paths."""
+    """Writes ``control_mse.png`` and ``primitive_acc.png`` (exact match, mean per-label accuracy and
+    macro-F1 panels, each with its chance line where known) and returns their paths."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    paths = []
     groups = by_variant(jobs)
-    for key, (label, _) in CURVES.items():
-        fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    figures = {
+        "control_mse": ["control_mse"],
+        "primitive_acc": [k for k in PRIMITIVE_PANELS if any(k in j.curves for j in jobs)],
+    }
+    labels = {k: label for k, (label, _) in {**CURVES, **EXTRA_CURVES}.items()}
+    paths = []
+    for name, keys in figures.items():
+        if not keys:
+            continue
+        fig, axes = plt.subplots(1, len(keys), figsize=(6.4 * len(keys), 4.0), dpi=120, squeeze=False)
         drawn = False
-        for variant, members in groups.items():
-            band = seed_band(members, key)
-            if band is None:
-                continue
-            steps, mean, low, high = band
-            (line,) = ax.plot(steps, mean, label=f"{variant} (n={len(members)})")
-            ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
-            drawn = True
+        for ax, key in zip(axes[0], keys, strict=True):
+            drawn |= _draw_variants(ax, groups, key)
+            chance_key = PRIMITIVE_PANELS.get(key)
+            chance = chance_level(jobs, chance_key) if chance_key else None
+            if chance is not None:
+                ax.axhline(
+                    chance,
+                    color="grey",
+                    linestyle="--",
+                    linewidth=1,
+                    label=f"chance (label prior) {chance:.3f}",
+                )
+            ax.set_xlabel("training step")
+            ax.set_ylabel(labels[key])
+            ax.set_title(labels[key], fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, title="mean over seeds; band = min..max", title_fontsize=7)
         if not drawn:
             plt.close(fig)
             continue
-        ax.set_xlabel("training step")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, title="mean over seeds; band = min..max", title_fontsize=7)
-        ax.set_title(label, fontsize=10)
         fig.tight_layout()
-        path = out_dir / f"{key}.png"
+        path = out_dir / f"{name}.png"
         fig.savefig(path)
         plt.close(fig)
         paths.append(path)
     return paths
 
 
-def _fmt(values: Sequence[float], digits: int = 4) -> str:
-    """``mean ± ci95`` (the CI over seeds; just the mean for one seed)."""
-    if not values:
-        return "–"
-    mean, half = mean_ci95(values)
-    return f"{mean:.{digits}f}" if math.isnan(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
+def area_under_curve(steps: np.ndarray, values: np.ndarray, start: float, stop: float) -> float:
+    """Area under a curve between ``start`` and ``stop`` (linear interpolation), divided by the range:
+    the curve's mean value there. A single point (or an empty range) reads as its value."""
+    if stop <= start or len(steps) < 2:
+        return float(np.interp(start, steps, values))
+    grid = np.unique(np.concatenate([[start, stop], steps[(steps > start) & (steps < stop)]]))
+    y = np.interp(grid, steps, values)
+    return float(np.sum((y[1:] + y[:-1]) * np.diff(grid)) / 2.0 / (stop - start))
+
+
+def steps_to_reach(steps: np.ndarray, values: np.ndarray, target: float) -> float:
+    """The first logged step whose value is <= ``target``; ``inf`` when the curve never gets there."""
+    hit = np.nonzero(values <= target)[0]
+    return float(steps[hit[0]]) if hit.size else math.inf
+
+
+def convergence(jobs: Sequence[Job], factor: float = CONVERGENCE_FACTOR) -> dict[str, Any]:
+    """Per job (by folder): ``steps_to_target`` and ``auc_control_mse`` on one grid-wide footing.
+
+    The target is ``factor`` x the lowest val control MSE of any job; the area is taken over the step
+    range every job covers. Returns ``{"target", "range": (start, stop), "jobs": {path: {...}}}``.
+    """
+    curves = {str(j.path): j.curves["control_mse"] for j in jobs if "control_mse" in j.curves}
+    if not curves:
+        return {"target": math.nan, "range": (math.nan, math.nan), "jobs": {}}
+    target = factor * min(float(v.min()) for _, v in curves.values())
+    start = max(float(s[0]) for s, _ in curves.values())
+    stop = min(float(s[-1]) for s, _ in curves.values())
+    per_job = {
+        path: {
+            "steps_to_target": steps_to_reach(steps, values, target),
+            "auc_control_mse": area_under_curve(steps, values, start, stop),
+        }
+        for path, (steps, values) in curves.items()
+    }
+    return {"target": target, "range": (start, stop), "jobs": per_job}
+
+
+def _pooled_interval(members: Sequence[Job], key: str) -> tuple[float, float, float] | None:
+    """(mean, low, high) of a closed-loop score over the pooled episodes of a variant's jobs: Wilson for
+    0/1 outcomes, bootstrap for [0, 1] scores; None for other scores or without episode rows."""
+    values = [float(e[key]) for j in members for e in j.episodes if key in e]
+    if not values or key not in (*BINARY_KEYS, *BOUNDED_KEYS):
+        return None
+    if key in BINARY_KEYS:
+        low, high = wilson_interval(sum(values), len(values))
+    else:
+        low, high = bootstrap_interval(values)
+    return float(np.mean(values)), low, high
 
 
 def summary_rows(jobs: Sequence[Job]) -> list[dict[str, Any]]:
-    """Per variant: seeds, final and best validation control MSE, final primitive accuracy, closed loop."""
+    """Per variant: seeds, final / best / area-under-curve val control MSE, steps to the convergence
+    target, final primitive accuracies and macro-F1, closed-loop scores (per-seed lists; rates also
+    as ``closed_loop_interval`` over the pooled episodes)."""
+    conv = convergence(jobs)
     rows = []
     for variant, members in by_variant(jobs).items():
+
+        def last(key: str, members: Sequence[Job] = members) -> list[float]:
+            return [float(j.curves[key][1][-1]) for j in members if key in j.curves]
+
         mse = [j.curves["control_mse"][1] for j in members if "control_mse" in j.curves]
-        acc = [j.curves["primitive_acc"][1] for j in members if "primitive_acc" in j.curves]
-        row = {
+        per_job = [conv["jobs"][str(j.path)] for j in members if str(j.path) in conv["jobs"]]
+        row: dict[str, Any] = {
             "variant": variant,
             "seeds": len(members),
+            "seed_ids": [j.seed for j in members],
             "final_control_mse": [float(v[-1]) for v in mse],
             "best_control_mse": [float(v.min()) for v in mse],
-            "final_primitive_acc": [float(v[-1]) for v in acc],
+            "auc_control_mse": [p["auc_control_mse"] for p in per_job],
+            "steps_to_target": [p["steps_to_target"] for p in per_job],
+            "final_primitive_acc": last("primitive_acc"),
+            "final_primitive_label_acc": last("primitive_label_acc"),
+            "final_primitive_f1": last("primitive_f1"),
         }
         for key in CLOSED_LOOP_KEYS:
             row[key] = [j.closed_loop[key] for j in members if key in j.closed_loop]
+        row["closed_loop_interval"] = {
+            key: interval for key in CLOSED_LOOP_KEYS if (interval := _pooled_interval(members, key))
+        }
         rows.append(row)
     return rows
 
 
+def _parse_variant(label: str) -> dict[str, str]:
+    """``"aux=full,fusion=attention"`` -> ``{"aux": "full", "fusion": "attention"}``."""
+    return dict(item.partition("=")[::2] for item in label.split(",") if "=" in item)
+
+
+def _per_seed(jobs: Sequence[Job], conv: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+    """seed -> the :data:`PAIRED_METRICS` of that seed's job (missing ones left out)."""
+    out: dict[str, dict[str, float]] = {}
+    for job in jobs:
+        values: dict[str, float] = dict(conv["jobs"].get(str(job.path), {}))
+        if "control_mse" in job.curves:
+            curve = job.curves["control_mse"][1]
+            values |= {"final_control_mse": float(curve[-1]), "best_control_mse": float(curve.min())}
+        if "primitive_acc" in job.curves:
+            values["final_primitive_acc"] = float(job.curves["primitive_acc"][1][-1])
+        values |= {k: job.closed_loop[k] for k in ("success", "driving_score") if k in job.closed_loop}
+        out[job.seed] = values
+    return out
+
+
+def _call(diff: Mapping[str, float], lower_is_better: bool) -> str:
+    """The ordering the interval supports: which side is better, or undecided."""
+    if diff["n"] < 2 or math.isnan(diff["low"]):
+        return "undecided (one pair)"
+    if diff["high"] < 0 or diff["low"] > 0:
+        a_better = (diff["high"] < 0) == lower_is_better
+        return "a better" if a_better else "b better"
+    return "undecided"
+
+
+def paired_rows(
+    jobs: Sequence[Job], contrasts: Sequence[tuple[str, str, str]] = CONTRASTS
+) -> list[dict[str, Any]]:
+    """Per-seed paired differences a − b for every contrast the grid holds (:data:`CONTRASTS`).
+
+    Two variants are paired when they differ only in the contrast's key; their jobs are paired by
+    seed. Pairs where a job never reached the convergence target are left out of ``steps_to_target``
+    (``n`` says how many remain).
+    """
+    conv = convergence(jobs)
+    members = by_variant(jobs)
+    parsed = {label: _parse_variant(label) for label in members}
+    rows = []
+    for key, a, b in contrasts:
+        for label_a, settings in parsed.items():
+            if settings.get(key) != a:
+                continue
+            want = {**settings, key: b}
+            label_b = next((lb for lb, s in parsed.items() if s == want), None)
+            if label_b is None:
+                continue
+            rest = ",".join(f"{k}={v}" for k, v in sorted(settings.items()) if k != key)
+            name = PAPER_CONTRASTS.get(
+                (key, a, b, rest), f"{key}: {a} − {b}" + (f" at {rest}" if rest else "")
+            )
+            seeds_a, seeds_b = _per_seed(members[label_a], conv), _per_seed(members[label_b], conv)
+            common = sorted(set(seeds_a) & set(seeds_b))
+            for metric, lower_is_better in PAIRED_METRICS.items():
+                pairs = [
+                    (seeds_a[s][metric], seeds_b[s][metric])
+                    for s in common
+                    if metric in seeds_a[s]
+                    and metric in seeds_b[s]
+                    and math.isfinite(seeds_a[s][metric])
+                    and math.isfinite(seeds_b[s][metric])
+                ]
+                if not pairs:
+                    continue
+                diff = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
+                rows.append(
+                    {
+                        "contrast": name,
+                        "a": label_a,
+                        "b": label_b,
+                        "metric": metric,
+                        **diff,
+                        "call": _call(diff, lower_is_better),
+                    }
+                )
+    return rows
+
+
+def _fmt(values: Sequence[float], digits: int = 4, rate: bool = False) -> str:
+    """``mean ± ci95`` over seeds (just the mean for one seed); a rate as ``mean [low, high]`` with the
+    t-interval clipped to [0, 1]."""
+    values = [v for v in values if math.isfinite(v)]
+    if not values:
+        return "–"
+    mean, half = mean_ci95(values)
+    if math.isnan(half):
+        return f"{mean:.{digits}f}"
+    if rate:
+        return f"{mean:.{digits}f} [{max(0.0, mean - half):.{digits}f}, {min(1.0, mean + half):.{digits}f}]"
+    return f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def _fmt_steps(values: Sequence[float]) -> str:
+    """Steps to the target: mean ± CI over the seeds that reached it, and how many did."""
+    reached = [v for v in values if math.isfinite(v)]
+    text = _fmt(reached, 0) if reached else "never"
+    return f"{text} ({len(reached)}/{len(values)} reached)" if len(reached) < len(values) else text
+
+
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The summary as a markdown table (mean ± 95% CI over seeds)."""
-    metric_cols = ["final_control_mse", "best_control_mse", "final_primitive_acc"]
+    """The summary as a markdown table: mean ± 95% CI over seeds; rates as mean [95% CI] inside [0, 1]
+    (closed-loop success / [0, 1] scores over the pooled episodes when episode rows are there)."""
+    metric_cols = ["final_control_mse", "best_control_mse", "auc_control_mse"]
+    rate_cols = [
+        k
+        for k in ("final_primitive_acc", "final_primitive_label_acc", "final_primitive_f1")
+        if any(r.get(k) for r in rows)
+    ]
     closed = [k for k in CLOSED_LOOP_KEYS if any(r[k] for r in rows)]
-    header = ["variant", "seeds", *metric_cols, *(f"closed-loop {k}" for k in closed)]
+    header = [
+        "variant",
+        "seeds",
+        *metric_cols,
+        "steps_to_target",
+        *rate_cols,
+        *(f"closed-loop {k}" for k in closed),
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         cells = [row["variant"], str(row["seeds"])]
-        cells += [_fmt(row[k]) for k in metric_cols] + [_fmt(row[k], 3) for k in closed]
+        cells += [_fmt(row[k]) for k in metric_cols] + [_fmt_steps(row["steps_to_target"])]
+        cells += [_fmt(row[k], 3, rate=True) for k in rate_cols]
+        for key in closed:
+            pooled = row.get("closed_loop_interval", {}).get(key)
+            if pooled:
+                cells.append(f"{pooled[0]:.3f} [{pooled[1]:.3f}, {pooled[2]:.3f}]")
+            else:
+                cells.append(_fmt(row[key], 3, rate=key in (*BINARY_KEYS, *BOUNDED_KEYS)))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def paired_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The paired differences as a markdown table (a − b, 95% t-interval over seed pairs, signs, call)."""
+    header = ["contrast (a − b)", "metric", "pairs", "mean difference [95% CI]", "a<b / a>b", "call"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        digits = 0 if r["metric"] == "steps_to_target" else 4
+        ci = "" if math.isnan(r["low"]) else f" [{r['low']:.{digits}f}, {r['high']:.{digits}f}]"
+        cells = [
+            r["contrast"],
+            r["metric"],
+            str(r["n"]),
+            f"{r['mean']:+.{digits}f}{ci}",
+            f"{r['negative']} / {r['positive']}",
+            r["call"],
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -299,7 +593,8 @@ def write_report(
     """Builds the whole report: PNG plots, ``report.md`` and ``report.json`` in ``out_dir``.
 
     Returns:
-        ``{"plots": [...], "markdown": path, "json": path, "rows": summary rows}``.
+        ``{"plots": [...], "markdown": path, "json": path, "rows": summary rows, "paired": paired
+        difference rows, "convergence": {"target", "range"}}``.
 
     Raises:
         ReportError: (before writing anything) when the folder has nothing to report.
@@ -309,15 +604,53 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     plots = plot_figure3(jobs, out)
     rows = summary_rows(jobs)
-    table = markdown_table(rows)
+    paired = paired_rows(jobs)
+    conv = convergence(jobs)
+    target, (start, stop) = conv["target"], conv["range"]
+    notes = (
+        f"mean ± 95% CI over seeds (t); rates: mean [95% CI] inside [0, 1]. steps_to_target: first step "
+        f"with val control MSE <= {CONVERGENCE_FACTOR} x the grid's best = {target:.4f}; auc_control_mse: "
+        f"mean val control MSE over steps {start:.0f}..{stop:.0f} (the range every job covers).\n"
+    )
+    sections = [f"# Ablation report: {Path(multirun).resolve()}\n", markdown_table(rows), notes]
+    if paired:
+        sections += [
+            "## Paired differences (same seeds)\n",
+            paired_table(paired),
+            "a better / b better: the 95% interval excludes 0 (lower MSE, steps and area are better; "
+            "higher accuracy, success and driving score are better); undecided otherwise.\n",
+        ]
+    sections.append("\n".join(f"![{p.stem}]({p.name})" for p in plots) + "\n")
     md = out / "report.md"
-    images = "\n".join(f"![{p.stem}]({p.name})" for p in plots)
-    md.write_text(f"# Ablation report: {Path(multirun).resolve()}\n\n{table}\n{images}\n")
+    md.write_text("\n".join(sections))
     js = out / "report.json"
-    js.write_text(json.dumps({"multirun": str(multirun), "rows": rows}, indent=2))
+    payload = {
+        "multirun": str(multirun),
+        "rows": rows,
+        "paired": paired,
+        "convergence": {"target": target, "range": [start, stop]},
+    }
+    js.write_text(json.dumps(_strict(payload), indent=2, default=_json_number))
     if wandb:
         _log_wandb(plots, rows)
-    return {"plots": plots, "markdown": md, "json": js, "rows": rows}
+    return {"plots": plots, "markdown": md, "json": js, "rows": rows, "paired": paired, "convergence": conv}
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with every non-finite float (a target never reached: inf) as ``None``: strict JSON."""
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    return value
+
+
+def _json_number(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
 def _log_wandb(plots: Sequence[Path], rows: Sequence[Mapping[str, Any]]) -> None:
@@ -328,7 +661,10 @@ def _log_wandb(plots: Sequence[Path], rows: Sequence[Mapping[str, Any]]) -> None
     columns = list(rows[0]) if rows else []
     table = wandb.Table(
         columns=columns,
-        data=[[json.dumps(r[c]) if isinstance(r[c], list) else r[c] for c in columns] for r in rows],
+        data=[
+            [json.dumps(_strict(r[c])) if isinstance(r[c], list | dict) else r[c] for c in columns]
+            for r in rows
+        ],
     )
     run.log({"report/table": table, **{f"report/{p.stem}": wandb.Image(str(p)) for p in plots}})
     run.finish()
