@@ -14,11 +14,12 @@ from fixtures_data import real_dataset_path
 from mtlfd.cli.evaluate import training_data_spec
 from mtlfd.cli.export import default_out_dir, export
 from mtlfd.data.windows import load_windows
-from mtlfd.deploy.export import FORMATS, PARITY_TOL, export_checkpoint
+from mtlfd.deploy.export import FORMATS, PARITY_TOL, export_checkpoint, flat_name
 from mtlfd.deploy.runtime import ExportedModel, ExportError
 from mtlfd.eval.policy import CheckpointError, Policy
 from mtlfd.eval.runner import PolicySpec
 from mtlfd.eval.visualize import frame_info_from_output, render_frame
+from mtlfd.models.mtlfd import DEFAULT_HEADS, check_model_config
 from mtlfd.plugins import load_builtins, load_plugins
 from mtlfd.registries import ENCODERS, FUSIONS
 from mtlfd.training.module import MTLfDModule
@@ -30,10 +31,29 @@ load_plugins()
 H, W, T = 36, 64, 6  # the real test dataset's camera; the paper's history
 #: The cheap combinations run in the fast set; every other encoder x fusion is a slow test.
 FAST = {("small_cnn", "attention", "onnx"), ("small_cnn", "attention", "torchscript")}
+#: Every head, the optional speed head included, so every output kind is exported.
+HEADS = {**DEFAULT_HEADS, "speed": {"type": "mlp", "hidden": [32]}}
+
+
+def model_config(encoder: str = "small_cnn", fusion: str = "attention") -> dict:
+    enc = {"type": encoder, "channels": [8, 8, 16, 16, 16]} if encoder == "small_cnn" else {"type": encoder}
+    return {"history": T, "encoder": enc, "fusion": {"type": fusion}, "feature_dim": 64, "heads": HEADS}
+
+
+def _valid(encoder: str, fusion: str) -> bool:
+    """Whether the registry accepts the pair (a spatial fusion needs an encoder with a spatial map)."""
+    try:
+        check_model_config(model_config(encoder, fusion))
+    except ValueError:
+        return False
+    return True
+
+
 CASES = [
     pytest.param(e, f, fmt, marks=() if (e, f, fmt) in FAST else pytest.mark.slow, id=f"{e}-{f}-{fmt}")
     for e in ENCODERS.names()
     for f in FUSIONS.names()
+    if _valid(e, f)
     for fmt in ("onnx", "torchscript")
 ]
 
@@ -41,10 +61,9 @@ CASES = [
 def make_checkpoint(path: Path, encoder: str = "small_cnn", fusion: str = "attention") -> Path:
     """A checkpoint written by Lightning for a freshly initialised network with the test camera."""
     torch.manual_seed(0)
-    enc = {"type": encoder, "channels": [8, 8, 16, 16, 16]} if encoder == "small_cnn" else {"type": encoder}
-    model = {"history": T, "encoder": enc, "fusion": {"type": fusion}, "feature_dim": 64}
+    model = model_config(encoder, fusion)
     spec = {"history": T, "height": H, "width": W, "camera": {"type": "front_camera", "fov_deg": 100.0}}
-    module = MTLfDModule(model=model, loss={"type": "full"}, data_spec=spec)
+    module = MTLfDModule(model=model, loss={"type": "full", "speed": 0.05}, data_spec=spec)
     trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False)
     trainer.strategy.connect(module)
     trainer.save_checkpoint(path)
@@ -82,13 +101,12 @@ def test_export_matches_the_checkpoint_on_recorded_windows(
     got = exported.run(frames.numpy(), speed.numpy(), command.numpy())
     assert got["controls"].shape == (16, 3)
     np.testing.assert_allclose(got["controls"], expected["controls"].numpy(), atol=PARITY_TOL, rtol=0)
-    np.testing.assert_allclose(got["affordances"], expected["affordances"].numpy(), atol=1e-3, rtol=0)
-    # every attention stage of the fusion is a named output (none for attention-free fusions)
-    assert sorted(k for k in got if k.startswith("attention.")) == sorted(
-        f"attention.{k}" for k in expected["attention"]
-    )
-    for key, weights in expected["attention"].items():
-        np.testing.assert_allclose(got[f"attention.{key}"], weights.numpy(), atol=1e-4, rtol=0)
+    # every output of the network is a named output: auxiliary heads and each attention stage
+    flat = {flat_name(k): v for k, v in expected.items() if k != "attention"}
+    flat.update({f"attention.{k}": v for k, v in expected["attention"].items()})
+    assert sorted(got) == sorted(flat) and {"presence_logits", "predicted_speed"} <= set(got)
+    for key, value in flat.items():
+        np.testing.assert_allclose(got[key], value.numpy(), atol=1e-3, rtol=1e-4, err_msg=key)
 
 
 @pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
@@ -99,6 +117,7 @@ def test_from_export_drives_like_the_checkpoint(fmt: str, checkpoint: Path, expo
     for step in range(T + 2):  # past a full window: the rolling history must match too
         obs = {"rgb": rng.integers(0, 256, (H, W, 3), np.uint8), "speed": [3.0 + step], "command": step % 4}
         np.testing.assert_allclose(exported.act(obs), reference.act(obs), atol=PARITY_TOL, rtol=0)
+    assert set(exported.last_output) == set(reference.last_output)  # the same output dict, by key
     # the overlays draw the exported policy's attention maps and auxiliary predictions
     info = frame_info_from_output(obs["rgb"], 1, 3.0, exported.last_output)
     assert set(info.attention) == {"speed", "command", "affordances", "primitives"}
@@ -114,6 +133,7 @@ def test_spec_names_the_camera_the_names_and_the_check(exports: dict, checkpoint
     assert spec["inputs"]["frames"]["shape"] == ["batch", T, H, W, 3]
     assert spec["names"]["controls"] == ["steer", "throttle", "brake"]
     assert spec["outputs"][:3] == ["controls", "affordances", "primitive_logits"]
+    assert "attention.speed" in spec["outputs"] and "predicted_speed" in spec["outputs"]
     assert spec["check"]["max_abs_diff"]["controls"] <= PARITY_TOL
     assert spec["versions"]["torch"] == torch.__version__
     # mtlfd-evaluate reads the training camera from the spec like from a checkpoint

@@ -14,8 +14,11 @@ does). ``speed`` is float32 (B,) in m/s and ``command`` int64 (B,) indexes ``nam
 
 The outputs are the network's own, by name: ``controls`` (B, 3), ``affordances`` (B, 13,
 normalised: multiply by ``spec["affordance_scales"]`` for metres and m/s), ``primitive_logits``
-(B, 8), and one ``attention.<query>`` (B, K) per attention stage of the fusion (none for
-``concat``), so the interpretability overlays work on exported policies too.
+(B, 8), ``presence_logits`` (B, 13) and ``predicted_speed`` (B,; the speed head's ``speed``) where
+the model has those heads, and one
+``attention.<stage>`` per attention stage of the fusion ((B, K) over feature slots, (B, h, w) over
+the encoder grid for ``spatial_attention``, none for ``concat``), so the interpretability overlays
+work on exported policies too.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,23 +50,39 @@ INPUTS: tuple[str, ...] = ("frames", "speed", "command")
 PARITY_TOL = 1e-4
 
 
+def flat_name(key: str) -> str:
+    """The graph output name of a network output key: the key, or ``predicted_<key>`` where the key is
+    also an input name (the speed head's ``speed``), since a graph cannot name two values alike."""
+    return f"predicted_{key}" if key in INPUTS else key
+
+
+def network_key(name: str) -> str:
+    """The network output key of a graph output name (inverse of :func:`flat_name`)."""
+    key = name.removeprefix("predicted_")
+    return key if key in INPUTS else name
+
+
+def output_names(out: Mapping[str, Any]) -> tuple[str, ...]:
+    """The flat output names of a network output dict: ``controls`` first, then the other tensors in
+    the network's order (``affordances``, ``primitive_logits``, and ``presence_logits`` /
+    ``predicted_speed`` where the model has those heads), then ``attention.<stage>`` per attention stage."""
+    tensors = [flat_name(k) for k in out if k != "attention"]
+    tensors.sort(key=lambda k: k != "controls")
+    return (*tensors, *(f"attention.{k}" for k in out.get("attention") or {}))
+
+
 class DeployableNet(nn.Module):
     """An :class:`MTLfDNet` behind the deployment interface: raw uint8 frames in, a tuple of outputs out.
 
     Args:
         net: the trained network (eval mode).
-        attention: the attention stages its fusion returns (``speed``, ``command``, ...), in output order.
+        outputs: the flat output names (:func:`output_names` of one of its outputs), in output order.
     """
 
-    def __init__(self, net: MTLfDNet, attention: Sequence[str]) -> None:
+    def __init__(self, net: MTLfDNet, outputs: Sequence[str]) -> None:
         super().__init__()
         self.net = net
-        self.attention = tuple(attention)
-
-    @property
-    def output_names(self) -> tuple[str, ...]:
-        """Names of :meth:`forward`'s outputs, in order."""
-        return ("controls", "affordances", "primitive_logits", *(f"attention.{k}" for k in self.attention))
+        self.output_names = tuple(outputs)
 
     def forward(
         self, frames: torch.Tensor, speed: torch.Tensor, command: torch.Tensor
@@ -71,12 +90,9 @@ class DeployableNet(nn.Module):
         """uint8 (B, T, H, W, 3) frames, (B,) m/s, (B,) int64 -> the outputs of :attr:`output_names`."""
         x = frames.permute(0, 1, 4, 2, 3).float() / 255.0
         out = self.net(x, speed, command)
-        return (
-            out["controls"],
-            out["affordances"],
-            out["primitive_logits"],
-            *(out["attention"][k] for k in self.attention),
-        )
+        flat = {flat_name(k): v for k, v in out.items() if k != "attention"}
+        flat.update({f"attention.{k}": v for k, v in out["attention"].items()})
+        return tuple(flat[name] for name in self.output_names)
 
 
 def check_format(fmt: str) -> str:
@@ -203,10 +219,8 @@ def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, fmt: str = "o
         )
     example = example_inputs(policy.history, *(int(v) for v in policy.frame_size))
     with torch.no_grad():
-        attention = tuple(
-            policy.net(example[0].permute(0, 1, 4, 2, 3).float() / 255, *example[1:])["attention"]
-        )
-    model = DeployableNet(policy.net, attention).eval()
+        sample = policy.net(example[0].permute(0, 1, 4, 2, 3).float() / 255, *example[1:])
+    model = DeployableNet(policy.net, output_names(sample)).eval()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     spec = build_spec(policy, model, fmt, checkpoint)

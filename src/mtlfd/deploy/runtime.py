@@ -39,8 +39,11 @@ def spec_path(path: str | Path) -> Path:
 
 
 def nest_outputs(flat: Mapping[str, Any]) -> dict[str, Any]:
-    """Flat ``attention.<query>`` outputs -> the network's output dict (``attention`` a nested dict)."""
-    nested: dict[str, Any] = {k: v for k, v in flat.items() if not k.startswith("attention.")}
+    """Flat graph outputs -> the network's output dict (``attention`` nested, ``predicted_speed`` back
+    to ``speed``), as :meth:`mtlfd.models.MTLfDNet.forward` returns it."""
+    from mtlfd.deploy.export import network_key
+
+    nested: dict[str, Any] = {network_key(k): v for k, v in flat.items() if not k.startswith("attention.")}
     nested["attention"] = {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith("attention.")}
     return nested
 

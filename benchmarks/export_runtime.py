@@ -1,0 +1,147 @@
+"""Exported policies on onnxruntime vs the checkpoint on torch eager: the policy step at batch 1.
+
+For each encoder and camera size a randomly initialised checkpoint (attention fusion, 6 frames) is
+exported with ``mtlfd-export``'s code, then ``Policy.act(obs)`` is timed on the same observations for:
+
+* torch eager fp32 (``Policy.from_checkpoint``) and torch bf16 autocast (its reduced precision on CPU);
+* onnxruntime fp32 (``Policy.from_export``) and onnxruntime int8 (``quantize_dynamic`` of the same
+  graph: int8 weights, activations quantised on the fly — onnxruntime's reduced precision on CPU;
+  fp16 kernels are GPU-only there).
+
+Calls are interleaved so every runtime sees the same machine load; the max control difference
+against torch fp32 over the timed steps is reported with each row.
+
+    .venv/bin/python benchmarks/export_runtime.py                          # 128x72 (CPU recipe) + 320x180
+    .venv/bin/python benchmarks/export_runtime.py --encoders small_cnn --sizes 128x72 --repeats 50
+
+Writes ``benchmarks/results/export_runtime_cpu.json`` and ``.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mtlfd.deploy.export import export_checkpoint
+from mtlfd.eval.policy import Policy
+from mtlfd.models import build_network
+from mtlfd.plugins import load_builtins
+
+RESULTS = Path(__file__).parent / "results"
+RUNTIMES = ("torch fp32", "torch bf16", "onnxruntime fp32", "onnxruntime int8")
+
+
+def write_checkpoint(path: Path, encoder: str, height: int, width: int, history: int = 6) -> Path:
+    """A weights-only checkpoint of a random network, laid out like the ones training writes."""
+    torch.manual_seed(0)
+    model = {"history": history, "encoder": {"type": encoder}, "fusion": {"type": "attention"}}
+    net = build_network(model)
+    spec = {"history": history, "height": height, "width": width, "camera": {"fov_deg": 100.0}}
+    state = {f"net.{k}": v for k, v in net.state_dict().items()}
+    torch.save({"state_dict": state, "hyper_parameters": {"model": model, "data_spec": spec}}, path)
+    return path
+
+
+def quantized_copy(export_dir: Path, out_dir: Path) -> Path:
+    """The export with its graph replaced by onnxruntime's dynamic int8 quantisation of it."""
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    shutil.copytree(export_dir, out_dir, dirs_exist_ok=True)
+    quantize_dynamic(export_dir / "policy.onnx", out_dir / "policy.onnx", weight_type=QuantType.QInt8)
+    return out_dir
+
+
+def measure(encoder: str, height: int, width: int, args: argparse.Namespace, work: Path) -> list[dict]:
+    """Median ms of a policy step for every runtime, and the max |controls - torch fp32|."""
+    ckpt = write_checkpoint(work / f"{encoder}_{width}.ckpt", encoder, height, width)
+    start = time.perf_counter()
+    onnx_dir = export_checkpoint(ckpt, work / f"{encoder}_{width}_onnx", "onnx").parent
+    export_s = time.perf_counter() - start
+    policies = {
+        "torch fp32": Policy.from_checkpoint(ckpt),
+        "torch bf16": Policy.from_checkpoint(ckpt, precision="bf16"),
+        "onnxruntime fp32": Policy.from_export(onnx_dir),
+        "onnxruntime int8": Policy.from_export(quantized_copy(onnx_dir, work / f"{encoder}_{width}_int8")),
+    }
+    rng = np.random.default_rng(0)
+    steps = [
+        {"rgb": rng.integers(0, 256, (height, width, 3), np.uint8), "speed": [6.0], "command": i % 4}
+        for i in range(args.warmup + args.repeats)
+    ]
+    times: dict[str, list[float]] = {name: [] for name in policies}
+    controls: dict[str, list[np.ndarray]] = {name: [] for name in policies}
+    for i, obs in enumerate(steps):
+        for name, policy in policies.items():  # interleaved: the same load for every runtime
+            t0 = time.perf_counter()
+            action = policy.act(obs)
+            if i >= args.warmup:
+                times[name].append((time.perf_counter() - t0) * 1e3)
+                controls[name].append(action)
+    eager = statistics.median(times["torch fp32"])
+    rows = []
+    for name in policies:
+        median = statistics.median(times[name])
+        diff = float(np.abs(np.stack(controls[name]) - np.stack(controls["torch fp32"])).max())
+        rows.append(
+            {"encoder": encoder, "size": f"{width}x{height}", "runtime": name, "step_ms": median,
+             "vs_eager": median / eager, "max_control_diff": diff, "export_s": export_s}
+        )  # fmt: skip
+        print(json.dumps(rows[-1]))
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--encoders", nargs="+", default=["small_cnn", "resnet18", "resnet50"])
+    parser.add_argument("--sizes", nargs="+", default=["128x72", "320x180"], help="WIDTHxHEIGHT")
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)  # onnxruntime follows torch's setting (ExportedModel)
+    load_builtins("models")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for encoder in args.encoders:
+            for size in args.sizes:
+                width, height = (int(v) for v in size.split("x"))
+                rows += measure(encoder, height, width, args, Path(tmp))
+    import onnxruntime
+
+    meta = {
+        "device": platform.processor() or platform.machine(),
+        "threads": args.threads,
+        "torch": torch.__version__,
+        "onnxruntime": onnxruntime.__version__,
+        "repeats": args.repeats,
+    }
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "export_runtime_cpu.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    lines = [
+        f"Policy step (`Policy.act`, batch 1, 6 frames, attention fusion), {meta['device']}, "
+        f"{args.threads} thread(s), median of {args.repeats} interleaved steps (ms); torch "
+        f"{meta['torch']}, onnxruntime {meta['onnxruntime']}.",
+        "",
+        "| encoder | camera | runtime | step ms | x torch fp32 | max control diff |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['encoder']} | {r['size']} | {r['runtime']} | {r['step_ms']:.2f} | {r['vs_eager']:.2f} | "
+            f"{r['max_control_diff']:.1e} |"
+        )
+    (RESULTS / "export_runtime_cpu.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
