@@ -186,6 +186,8 @@ class DaggerRun:
         s = self.settings
         cfg = copy.deepcopy(self.cfg)
         OmegaConf.set_struct(cfg, False)
+        for key in ("dagger", "suite"):  # not training settings (and they interpolate data.generate)
+            cfg.pop(key, None)
         out = self.iteration_dir(k) / "train"
         cfg.paths.output_dir = str(out)
         cfg.data.path, cfg.data.val_path, cfg.data.generate = str(data_dir), str(val_dir), None

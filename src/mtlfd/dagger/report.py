@@ -8,27 +8,14 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from mtlfd.eval.metrics import wilson_interval
+
 #: Columns of ``iterations.csv``, in order.
 COLUMNS: tuple[str, ...] = (
     "iteration", "beta", "episodes_added", "frames_added", "frames_total", "policy_fraction", "takeovers",
     "steps", "val_control_mse", "successes", "episodes", "success", "success_lo", "success_hi",
     "route_completion", "driving_score",
 )  # fmt: skip
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The 95% Wilson score interval of a rate: stays inside [0, 1], sensible at 0/n and n/n.
-
-    Returns:
-        ``(low, high)``; ``(nan, nan)`` when ``n == 0``.
-    """
-    if n <= 0:
-        return math.nan, math.nan
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _with_interval(row: Mapping[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,151 @@
+"""DAgger: who drives each step, takeovers, the aggregate dataset, settings checks, oversampling."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fixtures_data import make_synthetic_store, tiny_sim_cfg
+
+from mtlfd.dagger import collect
+from mtlfd.dagger.actor import MixingActor, Safety
+from mtlfd.dagger.loop import DaggerConfig
+from mtlfd.dagger.report import write_table
+from mtlfd.data import store
+from mtlfd.data.generate import record_episode
+from mtlfd.data.sampling import window_weights
+from mtlfd.names import PRIMITIVES
+
+
+class ConstantPolicy:
+    """A policy that always proposes the same controls (drives real episodes; no network needed)."""
+
+    def __init__(self, controls: tuple[float, float, float]) -> None:
+        self.controls = np.asarray(controls, np.float32)
+        self.calls = 0
+
+    def reset(self, env=None) -> None:
+        self.calls = 0
+
+    def act(self, obs) -> np.ndarray:
+        self.calls += 1
+        return self.controls
+
+
+SETTINGS = {
+    "beta": [1.0, 0.5, 0.0], "steps": [20], "episodes": 2, "max_frames": 30, "seed_base": 100,
+    "mode": "finetune", "drive": "last", "workers": 1, "safety": None,
+}  # fmt: skip
+
+
+def _episode(actor, max_frames: int = 60) -> tuple[dict, dict]:
+    sim = tiny_sim_cfg()
+    sim.update(n_vehicles=0, n_pedestrians=0)
+    return record_episode(sim, seed=3, max_frames=max_frames, annotators={"primitives": {}}, actor=actor)
+
+
+def test_beta_one_executes_the_expert_and_beta_zero_the_policy() -> None:
+    policy = ConstantPolicy((0.0, 0.0, 1.0))  # a policy that never moves
+    arrays, _ = _episode(MixingActor(policy, beta=1.0), max_frames=30)
+    assert np.array_equal(arrays["executed"], arrays["controls"])
+    assert not arrays["noise"].any() and arrays["speed"][-1] > 1.0  # the expert drove off
+    arrays, _ = _episode(MixingActor(policy, beta=0.0), max_frames=30)
+    assert arrays["noise"].all() and np.allclose(arrays["executed"], policy.controls)
+    assert arrays["speed"].max() < 0.1  # the policy kept it standing, yet the labels say "go"
+    assert arrays["controls"][:, 1].max() > 0.2
+    assert policy.calls == 30  # the policy sees every frame, whoever drives
+
+
+def test_the_expert_takes_over_a_stalled_policy_and_hands_back() -> None:
+    actor = MixingActor(ConstantPolicy((0.0, 0.0, 1.0)), beta=0.0, safety=Safety(stall_s=1.0, takeover_s=2.0))
+    arrays, _ = _episode(actor, max_frames=60)
+    assert actor.stats["takeovers"] >= 1 and actor.stats["takeover_reasons"].get("stall", 0) >= 1
+    first_expert = int(np.argmin(arrays["noise"]))
+    assert 5 <= first_expert <= 8  # 1 s of stall at 6 Hz, then the expert drives
+    assert not arrays["noise"][first_expert : first_expert + 11].any()  # ~2 s takeover
+    assert arrays["noise"][first_expert + 13 :].any()  # and the policy gets the wheel back
+    assert arrays["speed"].max() > 1.0
+
+
+def test_a_policy_leaving_its_lane_is_taken_over() -> None:
+    actor = MixingActor(ConstantPolicy((1.0, 0.5, 0.0)), beta=0.0, safety=Safety(max_lateral_m=0.8))
+    _, attrs = _episode(actor, max_frames=60)
+    assert actor.stats["takeover_reasons"].get("off_lane", 0) >= 1
+    assert attrs["done_reason"] not in ("offroad", "collision")  # the takeover saved the episode
+    unsafe = MixingActor(ConstantPolicy((1.0, 0.5, 0.0)), beta=0.0, safety=None)
+    _, attrs = _episode(unsafe, max_frames=60)
+    assert attrs["done_reason"] in ("offroad", "collision")  # without it the rollout ends in the kerb
+
+
+def test_prepare_links_demos_and_holds_out_whole_last_episodes(tmp_path: Path) -> None:
+    demos = make_synthetic_store(tmp_path / "demos", [40, 40, 40, 40, 20])
+    data, val = collect.prepare(tmp_path / "run", demos, val_fraction=0.2)
+    assert sorted(store.complete_episodes(data)) == [0, 1, 2]
+    assert sorted(store.complete_episodes(val)) == [3, 4]  # 60 of 180 frames >= 20%
+    assert all(p.is_symlink() for p in store.complete_episodes(data).values())
+    assert store.read_card(data)["frames"] == 120 and store.read_card(val)["frames"] == 60
+    collect.prepare(tmp_path / "run", demos, val_fraction=0.2)  # idempotent (a resumed run)
+    assert sorted(store.complete_episodes(data)) == [0, 1, 2]
+    rows = collect.source_statistics(data)
+    assert rows == [{"source": "expert", "iteration": 0, "beta": 1.0, "episodes": 3, "frames": 120,
+                     "policy_frames": 0, "takeovers": 0}]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ({"beta": [1.0, 1.5]}, "dagger.beta=[1.0, 1.5] must be a non-empty list of values in [0, 1]"),
+        ({"beta": [0.5, 0.0]}, "dagger.beta[0]=0.5 must be 1.0"),
+        ({"steps": [10, 10]}, "one value >= 1 or one per iteration (3)"),
+        ({"mode": "warm"}, "dagger.mode='warm' is not one of finetune, retrain"),
+        ({"episodes": 0}, "dagger.episodes must be >= 1"),
+        ({"typo": 1}, "unknown dagger settings ['typo']"),
+        ({"safety": {"stall_s": -1.0}}, "dagger.safety.stall_s must be > 0"),
+        ({"start": "/nowhere.ckpt"}, "dagger.start=/nowhere.ckpt does not exist"),
+    ],
+)
+def test_bad_settings_are_one_sentence(override: dict, message: str) -> None:
+    with pytest.raises((ValueError, FileNotFoundError)) as err:
+        DaggerConfig.from_mapping({**SETTINGS, **override})
+    assert message in str(err.value)
+
+
+def test_one_steps_value_applies_to_every_iteration() -> None:
+    assert DaggerConfig.from_mapping(SETTINGS).steps == (20, 20, 20)
+
+
+def test_oversampling_weights_rare_events() -> None:
+    n = 6
+    labels = {
+        "speed": np.array([0.0, 0.0, 5.0, 5.0, 5.0, 5.0], np.float32),
+        "controls": np.array([[0, 0.5, 0], [0, 0, 0.5], [0, 0.3, 0], [0, 0.3, 0], [0, 0, 0], [0, 0, 0]],
+                             np.float32),
+        "primitives": np.zeros((n, len(PRIMITIVES)), np.float32),
+    }  # fmt: skip
+    labels["primitives"][3, PRIMITIVES.index("turn_left")] = 1.0
+    weights = window_weights(labels, np.arange(n), {"start": 4.0, "turn": 2.0, "brake": 3.0})
+    assert weights.tolist() == [4.0, 3.0, 1.0, 2.0, 1.0, 1.0]
+    assert window_weights(labels, np.arange(n), None).tolist() == [1.0] * n
+    with pytest.raises(ValueError, match="unknown event 'starts'; valid: start, turn, halt, brake"):
+        window_weights(labels, np.arange(n), {"starts": 2.0})
+
+
+def test_iteration_table_and_plot(tmp_path: Path) -> None:
+    rows = [
+        {"iteration": 0, "beta": 1.0, "episodes_added": 10, "frames_added": 900, "frames_total": 900,
+         "policy_fraction": 0.0, "takeovers": 0, "steps": 100, "val_control_mse": 0.03, "success": 0.5,
+         "successes": 9, "episodes": 18, "route_completion": 0.7, "driving_score": 0.6},
+        {"iteration": 1, "beta": 0.0, "episodes_added": 4, "frames_added": 300, "frames_total": 1200,
+         "policy_fraction": 0.8, "takeovers": 3, "steps": 50, "val_control_mse": None,
+         "success": float("nan"), "successes": 0, "episodes": 0, "route_completion": float("nan"),
+         "driving_score": float("nan")},
+    ]  # fmt: skip
+    expert = {"episodes": [{"success": True}] * 18}
+    paths = write_table(rows, tmp_path, expert)
+    text = paths["markdown"].read_text()
+    assert "9/18 = 0.50 [0.29, 0.71]" in text and "The expert on the same episodes: 18/18" in text
+    assert paths["plot"].stat().st_size > 10_000
+    assert paths["csv"].read_text().splitlines()[0].startswith("iteration,beta,episodes_added")
+    assert json.dumps(rows[0])  # rows stay JSON-able
