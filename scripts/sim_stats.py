@@ -27,11 +27,20 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 from omegaconf import OmegaConf
 
+from mtlfd.data.annotate import build_annotators
+from mtlfd.names import AFFORDANCES, PRIMITIVES
 from mtlfd.paths import REPO_ROOT
+from mtlfd.sim.annotate import STOP_REASONS, stop_reason
 from mtlfd.sim.rollout import Demonstrator
+from mtlfd.sim.state import RED
 from mtlfd.sim.traffic import FAR_M
 
 RESULTS = REPO_ROOT / "benchmarks" / "results"
+_SIDEWALK = AFFORDANCES.index("sidewalk_fraction")
+#: A frame is "noise-free" when no noise acted in the last this many seconds (its swerve has settled).
+NOISE_SETTLE_S = 3.0
+#: Frames within this many seconds of a junction frame count as "at a junction" for the turn check.
+JUNCTION_NEAR_S = 1.5
 
 
 def load_sim_config(name: str) -> dict:
@@ -58,38 +67,93 @@ def stop_cause(demo: Demonstrator) -> str:
     return "other"
 
 
+def ped_outside_view(record, half_fov: float, mount_forward: float = 0.5) -> tuple[int, int]:
+    """(valid pedestrian affordances, of them outside the camera's field of view) in one frame."""
+    valid = outside = 0
+    for kind in ("approaching", "departing"):
+        i = AFFORDANCES.index(f"ped_{kind}_lon")
+        if record.affordance_mask[i]:
+            lon, lat = float(record.affordances[i]), float(record.affordances[i + 1])
+            valid += 1
+            outside += int(abs(np.arctan2(lat, lon - mount_forward)) > half_fov)
+    return valid, outside
+
+
 def run_episode(cfg: dict, seed: int) -> dict:
     """One episode's figures."""
     demo = Demonstrator(cfg, seed)
+    annotator = build_annotators(None)["primitives"]
+    half_fov = np.radians(demo.cfg.sensors["rgb"].get("fov_deg", 100.0)) / 2
     stops: Counter = Counter()
+    reasons: Counter = Counter()
     frames = noisy = 0
     npc_speed, npc_stopped, diff_on, diff_off = [], [], [], []
+    label_inputs: dict[str, list] = {k: [] for k in annotator.inputs}
     max_wait = 0.0
+    ped_valid = ped_outside = red_entries = 0
+    sidewalk = {"noisy": 0, "noise_free": 0, "noise_free_frames": 0}
+    since_noise = np.inf
+    world = demo.world
+    lane, lights = None, None
     for record in demo:
         frames += 1
-        stats = demo.world.npc_stats()
+        world = demo.world
+        stats = world.npc_stats()
         npc_speed.append(stats["speed_ratio"])
         npc_stopped.append(stats["stopped"])
         max_wait = max(max_wait, stats["max_wait_s"])
         if record.speed < 0.1:
             stops[stop_cause(demo)] += 1
+        reasons[STOP_REASONS[stop_reason(world)]] += 1
+        if lane is not None and world.lane != lane and world.in_junction and world.lights[world.lane] == RED:
+            red_entries += int(lights[world.lane] == RED)  # red for a whole frame: not the yellow edge
+        lane, lights = world.lane, world.lights.copy()
         diff = float(np.abs(record.executed - record.controls).sum())
         (diff_on if record.noise else diff_off).append(diff)
         noisy += record.noise
+        since_noise = 0.0 if record.noise else since_noise + 1.0 / demo.cfg.record_hz
+        on_sidewalk = record.affordances[_SIDEWALK] > 0.1
+        if since_noise >= NOISE_SETTLE_S:
+            sidewalk["noise_free_frames"] += 1
+            sidewalk["noise_free"] += int(on_sidewalk)
+        else:
+            sidewalk["noisy"] += int(on_sidewalk)
+        valid, outside = ped_outside_view(record, half_fov)
+        ped_valid, ped_outside = ped_valid + valid, ped_outside + outside
+        for key in annotator.inputs:
+            label_inputs[key].append(np.asarray(getattr(record, key)))
+    labels = label_figures({k: np.stack(v) for k, v in label_inputs.items()}, annotator, demo.cfg.record_hz)
     return {
         "seed": seed,
         "done_reason": record.done_reason,
         "frames": frames,
-        "route_m": demo.world.route.length_m,
-        "completion": demo.world.route_completion,
+        "route_m": world.route.length_m,
+        "completion": world.route_completion,
         "overtakes": demo.expert.overtakes,
         "stopped": {k: v / frames for k, v in stops.items()},
+        "stop_reasons": dict(reasons),
+        "red_light_entries": red_entries,
+        "sidewalk_frames": {k: int(v) for k, v in sidewalk.items()},
+        "ped_affordances": {"valid": ped_valid, "outside_view": ped_outside},
+        "labels": labels,
         "npc_speed_ratio": float(np.mean(npc_speed)),
         "npc_stopped": float(np.mean(npc_stopped)),
         "npc_max_wait_s": max_wait,
         "noise_share": noisy / frames,
         "noise_diff_on": float(np.mean(diff_on)) if diff_on else 0.0,
         "noise_diff_off": float(np.mean(diff_off)) if diff_off else 0.0,
+    }
+
+
+def label_figures(arrays: dict[str, np.ndarray], annotator, fps: float) -> dict:
+    """Frames with each primitive on, and turn frames with no junction within ``JUNCTION_NEAR_S``."""
+    prims = annotator(arrays, fps)
+    near = round(JUNCTION_NEAR_S * fps) + 2
+    junction = np.convolve(np.asarray(arrays["in_junction"], float), np.ones(2 * near + 1), "same") > 0
+    turns = prims[:, PRIMITIVES.index("turn_left")] | prims[:, PRIMITIVES.index("turn_right")]
+    return {
+        "positive": {name: int(prims[:, i].sum()) for i, name in enumerate(PRIMITIVES)},
+        "turn_off_junction": int((turns & ~junction).sum()),
     }
 
 
@@ -122,6 +186,34 @@ def summarise(episodes: list[dict]) -> dict:
         "noise_share": weighted("noise_share"),
         "noise_diff_on": weighted("noise_diff_on"),
         "noise_diff_off": weighted("noise_diff_off"),
+        **label_summary(episodes),
+    }
+
+
+def label_summary(episodes: list[dict]) -> dict:
+    """Stop causes, red-light entries, sidewalk frames and label shares over all frames of all episodes."""
+    frames = sum(e["frames"] for e in episodes)
+    reasons = Counter()
+    positive = Counter()
+    for e in episodes:
+        reasons.update(e["stop_reasons"])
+        positive.update(e["labels"]["positive"])
+    stop_frames = sum(v for k, v in reasons.items() if k != "moving")
+    turns = positive["turn_left"] + positive["turn_right"]
+    ped = {k: sum(e["ped_affordances"][k] for e in episodes) for k in ("valid", "outside_view")}
+    side = {
+        k: sum(e["sidewalk_frames"][k] for e in episodes)
+        for k in ("noisy", "noise_free", "noise_free_frames")
+    }
+    return {
+        "stop_frames": stop_frames / frames,
+        "stop_reasons": {k: reasons[k] / max(stop_frames, 1) for k in STOP_REASONS[1:]},
+        "red_light_entries": int(sum(e["red_light_entries"] for e in episodes)),
+        "sidewalk_noisy": side["noisy"] / frames,
+        "sidewalk_noise_free": side["noise_free"] / max(side["noise_free_frames"], 1),
+        "ped_outside_view": ped["outside_view"] / max(ped["valid"], 1),
+        "primitive_share": {name: positive[name] / frames for name in PRIMITIVES},
+        "turn_off_junction": sum(e["labels"]["turn_off_junction"] for e in episodes) / max(turns, 1),
     }
 
 
@@ -151,6 +243,27 @@ def markdown(s: dict) -> str:
         (
             "mean abs(executed - clean), noise on / off",
             f"{s['noise_diff_on']:.3f} / {s['noise_diff_off']:.3f}",
+        ),
+        ("ego stopped (< 0.5 m/s)", f"{100 * s['stop_frames']:.0f} % of frames"),
+        (
+            "stop frames by cause",
+            ", ".join(f"{k}: {100 * v:.1f} %" for k, v in s["stop_reasons"].items()),
+        ),
+        ("stop frames without a visible cause", f"{100 * s['stop_reasons']['unseen']:.1f} %"),
+        ("red-light entries (ego)", f"{s['red_light_entries']}"),
+        (
+            "footprint > 10 % on the sidewalk: noise acting / noise-free frames",
+            f"{100 * s['sidewalk_noisy']:.2f} % of all frames / "
+            f"{100 * s['sidewalk_noise_free']:.2f} % of noise-free frames",
+        ),
+        ("pedestrian affordances outside the camera's view", f"{100 * s['ped_outside_view']:.0f} %"),
+        (
+            "primitives positive (share of frames)",
+            ", ".join(f"{k}: {100 * v:.1f} %" for k, v in s["primitive_share"].items()),
+        ),
+        (
+            "turn_* frames with no junction within 1.5 s",
+            f"{100 * s['turn_off_junction']:.1f} % of turn frames",
         ),
     ]
     return "| figure | value |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows) + "\n"

@@ -41,6 +41,8 @@ def synthetic_episode(length: int, height: int = 18, width: int = 32, seed: int 
         "lane_offset": np.zeros(length, np.float32),
         "yaw_rate": np.zeros(length, np.float32),
         "in_junction": np.zeros(length, bool),
+        "manoeuvre": np.zeros(length, np.int8),
+        "stop_reason": np.zeros(length, np.int8),
         "agents": np.zeros((length, AGENT_SLOTS, len(AGENT_COLUMNS)), np.float32),
         "time": (t / 6.0).astype(np.float32),
     }

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from mtlfd.data.annotate import PrimitiveAnnotator, build_annotators, centred_mean
-from mtlfd.names import AFFORDANCES, PRIMITIVES
+from mtlfd.data.schema import MANOEUVRES
+from mtlfd.names import AFFORDANCES, COMMANDS, PRIMITIVES
 from mtlfd.registries import ANNOTATORS
 from mtlfd.registry import RegistryError
 
@@ -14,22 +15,26 @@ FPS = 6.0
 
 
 def episode(
-    n=30, steer=0.0, throttle=0.0, brake=0.0, speed=8.0, yaw=0.0, offset=0.0, opposite=0.0, junction=False
-):
+    n=30, steer=0.0, throttle=0.0, brake=0.0, speed=8.0, command="follow", opposite=0.0, junction=False,
+    manoeuvre="keep",
+):  # fmt: skip
     """Arrays for an n-frame episode; each argument is a scalar or a length-n sequence."""
 
-    def col(value):
-        return np.broadcast_to(np.asarray(value, dtype=np.float32), (n,)).copy()
+    def col(value, dtype=np.float32):
+        return np.broadcast_to(np.asarray(value, dtype=dtype), (n,)).copy()
+
+    def codes(value, names):
+        return col(np.vectorize(names.index)(np.asarray(value)), np.int8)
 
     affordances = np.zeros((n, len(AFFORDANCES)), np.float32)
     affordances[:, AFFORDANCES.index("opposite_lane_fraction")] = col(opposite)
     return {
         "controls": np.stack([col(steer), col(throttle), col(brake)], axis=1),
         "speed": col(speed),
-        "yaw_rate": col(yaw),
-        "lane_offset": col(offset),
+        "command": codes(command, COMMANDS),
+        "manoeuvre": codes(manoeuvre, MANOEUVRES),
         "affordances": affordances,
-        "in_junction": np.broadcast_to(np.asarray(junction, dtype=bool), (n,)).copy(),
+        "in_junction": col(junction, bool),
     }
 
 
@@ -59,41 +64,32 @@ def test_standing_still_is_halt_but_pulling_away_is_speed_up():
     only(labels(episode(speed=0.0, throttle=0.8)), "speed_up")
 
 
-def test_yaw_rate_sign_picks_the_turn():
-    only(labels(episode(yaw=-0.4, steer=-0.5)), "turn_left")  # positive = right, so negative = left
-    only(labels(episode(yaw=0.4, steer=0.5)), "turn_right")
-    only(labels(episode(yaw=0.05)), "do_nothing")  # a lane change's gentle yaw is not a turn
+def test_a_turn_needs_the_route_to_turn_and_the_clean_steer_to_follow():
+    only(labels(episode(steer=-0.5, command="left", junction=True)), "turn_left")
+    only(labels(episode(steer=0.6, command="right", junction=True)), "turn_right")
+    only(
+        labels(episode(steer=0.05, command="right", junction=True)), "do_nothing"
+    )  # entering, wheels straight
+    only(labels(episode(steer=0.6, command="right", junction=False)), "do_nothing")  # a noise correction
+    only(labels(episode(steer=-0.5, command="straight", junction=True)), "do_nothing")
 
 
-def test_overtake_cuts_out_then_back_in():
+def test_overtake_cuts_out_then_back_in_from_the_manoeuvre():
     n = 60
     opposite = np.concatenate(
         [np.zeros(10), np.linspace(0, 1, 10), np.ones(20), np.linspace(1, 0, 10), np.zeros(10)]
     )
-    result = labels(episode(n, opposite=opposite))
-    assert result["cut_out"][12:18].all() and not result["cut_out"][25:40].any()
-    assert result["cut_in"][42:48].all() and not result["cut_in"][:38].any()
-    assert result["do_nothing"][25:35].all() and result["do_nothing"][:5].all()
+    manoeuvre = np.array(["keep"] * 10 + ["out"] * 30 + ["back"] * 14 + ["keep"] * 6)
+    result = labels(episode(n, opposite=opposite, manoeuvre=manoeuvre, steer=-0.3))
+    assert result["cut_out"][10:19].all() and not result["cut_out"][20:].any()
+    assert result["cut_in"][40:54].all() and not result["cut_in"][:40].any()
+    assert result["do_nothing"][20:40].all() and result["do_nothing"][:10].all()
+    assert not (result["turn_left"] | result["turn_right"]).any()  # a pull-out is not a turn
 
 
-def test_lateral_drift_while_overlapping_is_a_cut_but_a_lane_reference_jump_is_not():
-    n = 30
-    drift = -0.8 * np.arange(n) / FPS  # 0.8 m/s to the left
-    drift_opposite = np.full(n, 0.3)
-    assert labels(episode(n, offset=drift, opposite=drift_opposite))["cut_out"][5:25].all()
-    jump = np.where(np.arange(n) < 15, -1.7, 1.7)  # reference lane switched at frame 15
-    assert not labels(episode(n, offset=jump, opposite=drift_opposite))["cut_in"].any()
-
-
-def test_a_wide_turn_leaving_a_junction_is_not_a_cut():
-    n = 30
-    junction = np.arange(n) < 12
-    swing = np.where((np.arange(n) >= 10) & (np.arange(n) < 14), 0.14, 0.0)  # briefly over the centre line
-    drift = np.cumsum(np.where(np.arange(n) < 16, 0.2, 0.0))  # and drifting right, back into the lane
-    result = labels(episode(n, opposite=swing, offset=drift, junction=junction))
-    assert not (result["cut_out"] | result["cut_in"]).any()
-    barely = labels(episode(n, offset=-0.8 * np.arange(n) / FPS, opposite=0.02))  # drifts, 2% over the line
-    assert not barely["cut_out"].any()
+def test_a_noise_swerve_over_the_centre_line_is_not_a_cut():
+    swing = np.where((np.arange(30) >= 10) & (np.arange(30) < 16), 0.3, 0.0)
+    only(labels(episode(opposite=swing, steer=np.where(swing > 0, 0.5, 0.0))), "do_nothing")
 
 
 def test_window_is_centred_and_clipped():

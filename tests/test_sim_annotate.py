@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from mtlfd.data.schema import STOP_REASONS
 from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M
 from mtlfd.plugins import load_builtins
-from mtlfd.sim.annotate import affordances
+from mtlfd.sim.annotate import affordances, stop_reason
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.dynamics import EgoState
 from mtlfd.sim.world import World
@@ -19,7 +20,7 @@ load_builtins("sim")  # register at import: the conftest restores registries aft
 TINY = {
     "town": {"type": "grid", "seed": 0, "nx": 3, "ny": 2, "block_length": 80.0},
     "n_vehicles": 1,
-    "n_pedestrians": 1,
+    "n_pedestrians": 2,
     "render": False,
 }
 IDX = {name: i for i, name in enumerate(AFFORDANCES)}
@@ -107,3 +108,46 @@ def test_pedestrian_walking_towards_the_road_is_approaching(world):
     world.peds.velocity[0] = 1.2 * right  # now walking away from the road
     values, mask = affordances(world)
     assert mask[IDX["ped_departing_lon"]] and not mask[IDX["ped_approaching_lon"]]
+
+
+def test_pedestrian_outside_the_field_of_view_is_masked(world):
+    _place_ego(world, 10.0)
+    ego = world.ego
+    fwd = np.array([math.cos(ego.heading), math.sin(ego.heading)])
+    right = np.array([-math.sin(ego.heading), math.cos(ego.heading)])
+    world.peds.velocity[0] = -1.2 * right  # walking towards the road
+    world.peds.pos[0] = (
+        ego.position + 3.0 * fwd + 5.0 * right
+    )  # on the sidewalk beside the bonnet: 59 deg off-axis
+    values, mask = affordances(world)
+    assert not mask[IDX["ped_approaching_lon"]] and not mask[IDX["ped_departing_lon"]]
+    assert values[IDX["ped_approaching_lon"]] == DISTANCE_CAP_M
+    world.peds.pos[0] = ego.position + 10.0 * fwd + 5.0 * right  # the same sidewalk, 27 deg off-axis
+    assert affordances(world)[1][IDX["ped_approaching_lon"]]
+
+
+def test_pedestrians_are_ranked_along_the_path_within_a_corridor(world):
+    _place_ego(world, 10.0)
+    ego = world.ego
+    fwd = np.array([math.cos(ego.heading), math.sin(ego.heading)])
+    right = np.array([-math.sin(ego.heading), math.cos(ego.heading)])
+    world.peds.velocity[:] = 0.0
+    world.peds.pos[0] = ego.position + 10.0 * fwd + 12.0 * right  # in view but 12 m off the path
+    assert not affordances(world)[1][IDX["ped_departing_lon"]]
+    world.peds.pos[0] = ego.position + 12.0 * fwd + 7.9 * right  # 12 m along the path, 14.4 m away
+    world.peds.pos[1] = ego.position + 13.0 * fwd  # 13 m along the path, 13 m away
+    values, mask = affordances(world)
+    assert mask[IDX["ped_departing_lon"]] and values[IDX["ped_departing_lon"]] == pytest.approx(
+        12.0, abs=0.01
+    )
+    assert values[IDX["ped_departing_lat"]] == pytest.approx(7.9, abs=0.01)
+
+
+def test_stop_reason_names_what_the_camera_shows(world):
+    _place_ego(world, 10.0)
+    assert STOP_REASONS[stop_reason(world)] == "moving"
+    world.ego = EgoState(world.ego.x, world.ego.y, world.ego.heading, 0.0)
+    assert STOP_REASONS[stop_reason(world)] == "unseen"  # mid-block, nothing ahead
+    world.traffic.lane[1], world.traffic.s[1] = world.route.lanes[0], 20.0
+    world.refresh()
+    assert STOP_REASONS[stop_reason(world)] == "vehicle"

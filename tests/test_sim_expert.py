@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
+from mtlfd.data.annotate import PrimitiveAnnotator
+from mtlfd.names import PRIMITIVES
 from mtlfd.plugins import load_builtins
 from mtlfd.registries import EXPERTS
+from mtlfd.sim.annotate import affordances
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.dynamics import EgoState
+from mtlfd.sim.expert import KEEP
+from mtlfd.sim.noise import DartNoise, NoiseParams
 from mtlfd.sim.rollout import demonstrate
 from mtlfd.sim.town import build_grid_town
 from mtlfd.sim.world import World
@@ -72,8 +78,40 @@ def test_expert_waits_behind_a_stopped_car_when_overtaking_is_off():
     assert abs(world.lateral) < 0.3
 
 
+def test_broken_down_car_scene_labels_cut_out_then_cut_in_and_no_turn():
+    """The labels of the overtake come from the clean action and the manoeuvre, under noisy driving."""
+    world = _behind_a_broken_down_car()
+    expert = EXPERTS.build({"type": "rule_based"})
+    noise = DartNoise(NoiseParams(onset_rate=(0.5, 0.5), steer_share=1.0), np.random.default_rng(3))
+    keys = PrimitiveAnnotator.inputs
+    frames: dict[str, list] = {k: [] for k in keys}
+    for _ in range(30 * 6):
+        clean = expert(world)
+        values, _ = affordances(world)
+        frame = dict(controls=clean, speed=world.ego.speed, command=world.command(), affordances=values)
+        frame.update(in_junction=world.in_junction, manoeuvre=expert.manoeuvre)
+        for key in keys:
+            frames[key].append(frame[key])
+        executed, _ = noise(clean, 1 / 6)
+        for _ in range(2):
+            assert not world.step(executed, 1 / 12).collision
+        if world.route_index > 0 or (world.lane_s > 60.0 and expert.manoeuvre == KEEP):
+            break
+    arrays = {k: np.stack([np.asarray(v) for v in frames[k]]) for k in keys}
+    labels = PrimitiveAnnotator()(arrays, 6.0)
+    cut_out, cut_in = (np.flatnonzero(labels[:, PRIMITIVES.index(n)]) for n in ("cut_out", "cut_in"))
+    assert len(cut_out) and len(cut_in) and cut_out.max() < cut_in.min()
+    turns = labels[:, PRIMITIVES.index("turn_left")] | labels[:, PRIMITIVES.index("turn_right")]
+    assert not (turns & ~arrays["in_junction"]).any()
+
+
 @pytest.mark.slow
 def test_expert_reaches_its_goal_at_default_density():
     reasons = [list(demonstrate({"render": False}, seed=seed))[-1].done_reason for seed in range(2000, 2005)]
     assert reasons.count("goal") >= 4, reasons
     assert "collision" not in reasons
+
+
+def test_an_expert_version_other_than_the_current_one_is_refused():
+    with pytest.raises(ValueError, match=r"expert.version is 1, but this rule_based expert is version 2"):
+        EXPERTS.build({"type": "rule_based", "version": 1})

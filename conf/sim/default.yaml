@@ -55,6 +55,7 @@ noise:                         # DART-style noise on the executed controls (pape
   steer_share: 0.5
 expert:
   type: rule_based
+  version: 2           # mtlfd.sim.expert.EXPERT_VERSION: recorded on the dataset card
   overtake: true
 sensors:
   rgb:

@@ -15,7 +15,7 @@ import numpy as np
 from mtlfd.names import AFFORDANCES, CONTROLS, PRIMITIVES
 
 #: Bump on any change to :data:`ARRAYS` (name, dtype, trailing shape) or to the card layout.
-SCHEMA_VERSION: int = 1
+SCHEMA_VERSION: int = 2
 
 #: Frames per chunk of the image arrays: a 6-frame window touches at most two chunks, so a random
 #: window read never decodes a whole episode.
@@ -27,6 +27,14 @@ STEP_CHUNK: int = 1024
 #: Agent slots per step and their columns (kind 0 empty / 1 vehicle / 2 pedestrian).
 AGENT_SLOTS: int = 48
 AGENT_COLUMNS: tuple[str, ...] = ("kind", "x", "y", "heading", "speed", "length")
+
+#: Codes of ``manoeuvre``: the expert's lane manoeuvre when it chose the frame's controls (keep its
+#: lane; out = leaving it for the opposite lane or passing there; back = returning).
+MANOEUVRES: tuple[str, ...] = ("keep", "out", "back")
+
+#: Codes of ``stop_reason``: why the ego stands still (< 0.5 m/s). All but ``unseen`` are causes the
+#: front camera shows (``mtlfd.sim.annotate.stop_reason`` has the rules).
+STOP_REASONS: tuple[str, ...] = ("moving", "vehicle", "pedestrian", "red_light", "junction", "unseen")
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,8 @@ ARRAYS: dict[str, ArraySpec] = {
     "lane_offset": ArraySpec("float32", (), doc="lateral offset from the lane centre, m, + right"),
     "yaw_rate": ArraySpec("float32", (), doc="heading rate, rad/s, + right"),
     "in_junction": ArraySpec("bool", (), doc="True inside an intersection"),
+    "manoeuvre": ArraySpec("int8", (), doc="expert lane manoeuvre, index into MANOEUVRES"),
+    "stop_reason": ArraySpec("int8", (), doc="why the ego stands still, index into STOP_REASONS"),
     "agents": ArraySpec("float32", (AGENT_SLOTS, len(AGENT_COLUMNS)), doc="nearest agents, AGENT_COLUMNS"),
     "time": ArraySpec("float32", (), doc="simulated time since reset, s"),
 }

@@ -1,6 +1,8 @@
 """The 13 visual affordances (``names.AFFORDANCES``) from the privileged world state.
 
-Conventions (all in metres and m/s; see docs/simulator.md):
+Conventions (all in metres and m/s; see docs/simulator.md). Only what the front camera can show
+is labelled: a vehicle or pedestrian counts only while its centre is inside the ``rgb`` camera's
+field of view and within ``DISTANCE_CAP_M`` of it (:func:`in_view`).
 
 * ``lead_*``: the nearest vehicle ahead on the ego's route lanes (its own lane, then the junction and
   lanes it will drive), centre-to-centre distance along the route, and that vehicle's speed.
@@ -12,9 +14,10 @@ Conventions (all in metres and m/s; see docs/simulator.md):
 * ``intersection_distance``: metres along the route to the next junction entry, 0 inside one.
 * ``left_turn_distance`` / ``right_turn_distance``: metres along the route to the next junction that
   offers a left / right turn from the ego's lane (a road feature, whatever the route does there).
-* ``ped_approaching_*`` / ``ped_departing_*``: the nearest pedestrian ahead of the ego (longitudinal
-  0..cap in the ego frame) that moves towards the ego's path line (``lat * v_lat < 0``, "approaching")
-  or not ("departing"); ``lon`` forward, ``lat`` positive = right of the ego.
+* ``ped_approaching_*`` / ``ped_departing_*``: of the pedestrians within ``PED_CORRIDOR_M`` of the
+  route path ahead, the first along the path that moves towards the path (``across * v_across < 0``,
+  "approaching") or not ("departing"); reported in the ego frame, ``lon`` forward, ``lat`` positive =
+  right of the ego.
 
 Missing entries are filled with ``DISTANCE_CAP_M`` for distances and 0 for speeds, and their mask is
 False (mask True = something is there); values are clipped to the caps.
@@ -26,12 +29,18 @@ import math
 
 import numpy as np
 
+from mtlfd.data.schema import STOP_REASONS
 from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, SPEED_CAP_MS
 from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M
+from mtlfd.sim.state import GREEN
 from mtlfd.sim.town import LEFT, RIGHT
 from mtlfd.sim.world import World
 
 _I = {name: i for i, name in enumerate(AFFORDANCES)}
+
+#: Half-width (m) of the corridor around the route path in which pedestrians are labelled: the
+#: ego's lane, the opposite lane and the sidewalks beside them (3.5 + 3.5 m of road, 3 m of sidewalk).
+PED_CORRIDOR_M = 8.0
 
 
 def affordances(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -92,13 +101,18 @@ def _first(ahead: list[tuple[int, float]], test) -> float | None:
     return None
 
 
+def _seen_rows(world: World, rows: np.ndarray) -> np.ndarray:
+    """The traffic rows (NPCs, >= 1) among ``rows`` whose centre the front camera sees."""
+    rows = rows[rows > 0]
+    return rows[in_view(world, world.snapshot().vehicles.position[rows - 1])]
+
+
 def lead_vehicle(world: World) -> tuple[float, float] | None:
-    """(centre distance m, speed m/s) of the nearest NPC ahead on the route lanes, or None within the cap."""
+    """(centre distance m, speed m/s) of the nearest NPC ahead on the route lanes that the camera sees."""
     t, route = world.traffic, world.route
     lanes = route.lanes[world.route_index : world.route_index + 4]
     offsets = route.start_s[world.route_index : world.route_index + 4] - world.route_s
-    rows = np.flatnonzero(np.isin(t.lane, lanes))
-    rows = rows[rows > 0]
+    rows = _seen_rows(world, np.flatnonzero(np.isin(t.lane, lanes)))
     if len(rows) == 0:
         return None
     first_index = {int(ln): k for k, ln in reversed(list(enumerate(lanes)))}
@@ -112,13 +126,12 @@ def lead_vehicle(world: World) -> tuple[float, float] | None:
 
 
 def oncoming_vehicle(world: World) -> tuple[float, float] | None:
-    """(centre distance m, speed m/s) of the nearest NPC ahead in the opposite lane, or None."""
+    """(centre distance m, speed m/s) of the nearest NPC ahead in the opposite lane that the camera sees."""
     t, town = world.traffic, world.town
     opp = town.opposite[world.lane] if not town.is_connector[world.lane] else -1
     if opp < 0:
         return None
-    rows = np.flatnonzero(t.lane == opp)
-    rows = rows[rows > 0]
+    rows = _seen_rows(world, np.flatnonzero(t.lane == opp))
     dist = (town.length[opp] - world.lane_s) - t.s[rows]
     ok = (dist > 0.0) & (dist <= DISTANCE_CAP_M)
     if not ok.any():
@@ -171,16 +184,124 @@ def sidewalk_fraction(world: World) -> float:
 
 
 def nearest_pedestrian(world: World, approaching: bool) -> tuple[float, float] | None:
-    """(lon, lat) metres in the ego frame of the nearest pedestrian ahead of the given kind, or None."""
+    """(lon, lat) metres in the ego frame of the first pedestrian of the given kind along the path, or None.
+
+    Candidates are the pedestrians the front camera sees (:func:`in_view`) within
+    ``PED_CORRIDOR_M`` of the route path ahead; they are ranked by distance along the path, and one
+    is "approaching" when its velocity points at the path (``across * v_across < 0``).
+    """
     ego, peds = world.ego, world.peds
-    rel = peds.pos - ego.position
-    c, s = math.cos(ego.heading), math.sin(ego.heading)
-    lon = rel[:, 0] * c + rel[:, 1] * s
-    lat = -rel[:, 0] * s + rel[:, 1] * c
-    v_lat = -peds.velocity[:, 0] * s + peds.velocity[:, 1] * c
-    toward = lat * v_lat < 0.0
-    ok = (lon >= 0.0) & (lon <= DISTANCE_CAP_M) & (np.abs(lat) <= DISTANCE_CAP_M) & (toward == approaching)
+    near = np.flatnonzero(np.linalg.norm(peds.pos - ego.position, axis=1) <= DISTANCE_CAP_M + 5.0)
+    near = near[in_view(world, peds.pos[near])]
+    if len(near) == 0:
+        return None
+    along, across, normal = path_frame(world, peds.pos[near])
+    toward = across * (peds.velocity[near] * normal).sum(axis=1) < 0.0
+    ok = (np.abs(across) <= PED_CORRIDOR_M) & (toward == approaching)
     if not ok.any():
         return None
-    k = np.argmin(np.where(ok, np.hypot(lon, lat), np.inf))
-    return float(lon[k]), float(lat[k])
+    k = near[np.argmin(np.where(ok, along + 1e-3 * np.abs(across), np.inf))]
+    rel = peds.pos[k] - ego.position
+    c, s = math.cos(ego.heading), math.sin(ego.heading)
+    return float(rel[0] * c + rel[1] * s), float(-rel[0] * s + rel[1] * c)
+
+
+# ---- what the front camera can see --------------------------------------------------------------
+#: Below this speed (m/s) the ego counts as stopped (the primitive annotator's default ``halt_speed``).
+STOP_SPEED_MS = 0.5
+#: A vehicle (pedestrian) this far ahead along the path (m, centre) and this close to it explains a stop.
+STOP_VEHICLE_M, STOP_PEDESTRIAN_M, PATH_HALF_WIDTH_M = 15.0, 20.0, 3.0
+#: A pedestrian within this many metres of the path now or ``PED_PREVIEW_S`` later is "in the path"
+#: (the expert yields within 1.9 m of its path, now or 1.5 s ahead).
+PED_PATH_HALF_WIDTH_M, PED_PREVIEW_S = 2.5, 1.5
+#: The ego within this many metres of its stop line is "at the junction"; traffic on another approach
+#: within ``APPROACH_M`` of its own stop line (or inside the junction) is a visible reason to wait.
+AT_LINE_M, APPROACH_M = 15.0, 25.0
+
+
+def in_view(world: World, points: np.ndarray) -> np.ndarray:
+    """(N,) True where world points (N, 2) lie in the front camera's field of view and within the cap.
+
+    The camera is the ``rgb`` sensor of the config (its ``fov_deg``, default 100 deg, mounted
+    ``mount_forward`` m ahead of the ego centre, default 0.5 m); its range is ``DISTANCE_CAP_M``.
+    """
+    sensor = world.cfg.sensors.get("rgb", {})
+    half_fov = math.radians(float(sensor.get("fov_deg", 100.0))) / 2.0
+    ego = world.ego
+    fwd = np.array([math.cos(ego.heading), math.sin(ego.heading)])
+    rel = np.asarray(points, np.float64).reshape(-1, 2) - (
+        ego.position + float(sensor.get("mount_forward", 0.5)) * fwd
+    )
+    lon = rel @ fwd
+    lat = rel @ np.array([-fwd[1], fwd[0]])
+    return (lon > 0.0) & (np.hypot(lon, lat) <= DISTANCE_CAP_M) & (np.abs(np.arctan2(lat, lon)) <= half_fov)
+
+
+def path_frame(
+    world: World, points: np.ndarray, ahead_m: float = DISTANCE_CAP_M
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coordinates of world points (N, 2) relative to the route path ahead of the ego.
+
+    Returns ``(along, across, normal)``: the route distance (m) from the ego to the path sample
+    nearest each point (0..ahead_m in 1 m steps; points beside or behind the ego read 0), the signed
+    offset from that sample (m, + right) and the path's right-pointing unit normal there (N, 2).
+    """
+    s = world.route_s + np.arange(0.0, ahead_m + 1.0, 1.0)
+    path, head = world.route.pose(s)
+    rel = np.asarray(points, np.float64).reshape(-1, 1, 2) - path[None]
+    d2 = (rel**2).sum(-1)
+    k = np.argmin(d2, axis=1)
+    r = rel[np.arange(len(k)), k]
+    normal = np.stack([-np.sin(head[k]), np.cos(head[k])], axis=1)
+    return k.astype(np.float64), (r * normal).sum(axis=1), normal
+
+
+def stop_reason(world: World) -> int:
+    """Index into :data:`STOP_REASONS` of why the ego stands still now (0 = moving).
+
+    The first visible cause wins: a vehicle in the path within ``STOP_VEHICLE_M``; a non-green
+    signal head at the stop line ahead (the head shows the lane's straight-on movement); a pedestrian
+    within ``STOP_PEDESTRIAN_M`` in the path or walking into it; at the junction, a vehicle in it or
+    on another approach near its line; else ``unseen`` (the expert waits for something the camera
+    does not show). Vehicles and pedestrians count only when :func:`in_view`.
+    """
+    if world.ego.speed >= STOP_SPEED_MS:
+        return 0
+    town, t = world.town, world.traffic
+    npc = np.arange(1, t.n + 1)
+    pos = world.snapshot().vehicles.position
+    near = np.linalg.norm(pos - world.ego.position, axis=1) < DISTANCE_CAP_M + 5.0
+    npc, pos = npc[near], pos[near]
+    seen = in_view(world, pos)
+    along, across, _ = path_frame(world, pos)
+    if (seen & (along <= STOP_VEHICLE_M) & (np.abs(across) < PATH_HALF_WIDTH_M)).any():
+        return STOP_REASONS.index("vehicle")
+    if not town.is_connector[world.lane] and town.length[world.lane] - world.lane_s < AT_LINE_M:
+        signalled = town.junctions[int(town.junction[world.lane])].signalled
+        if signalled and world.lights[world.lane] != GREEN:
+            return STOP_REASONS.index("red_light")
+    peds = world.peds
+    close = np.flatnonzero(np.linalg.norm(peds.pos - world.ego.position, axis=1) < STOP_PEDESTRIAN_M + 5.0)
+    close = close[in_view(world, peds.pos[close])]
+    if len(close):
+        p_along, p_across, normal = path_frame(world, peds.pos[close], STOP_PEDESTRIAN_M)
+        later = p_across + PED_PREVIEW_S * (peds.velocity[close] * normal).sum(axis=1)
+        in_path = np.minimum(np.abs(p_across), np.abs(later)) < PED_PATH_HALF_WIDTH_M
+        if (in_path & (p_along <= STOP_PEDESTRIAN_M)).any():
+            return STOP_REASONS.index("pedestrian")
+    lane = world.lane
+    junction = int(town.junction[lane])
+    at_line = town.is_connector[lane] or town.length[lane] - world.lane_s < AT_LINE_M
+    if not at_line:
+        return STOP_REASONS.index("unseen")
+    lanes = t.lane[npc]
+    in_box = town.is_connector[lanes] & (town.junction[lanes] == junction)
+    approaching = (
+        ~town.is_connector[lanes]
+        & (town.junction[lanes] == junction)
+        & (lanes != lane)
+        & (town.length[lanes] - t.s[npc] < APPROACH_M)
+    )
+    if (seen & (in_box | approaching)).any():
+        return STOP_REASONS.index("junction")
+    return STOP_REASONS.index("unseen")

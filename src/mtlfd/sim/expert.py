@@ -1,8 +1,9 @@
 """The privileged rule-based expert: route following, lights, car following, pedestrians, overtaking.
 
 * **Lateral**: the route centreline (shifted one lane to the left while overtaking) is tracked with
-  a curvature feed-forward (the bicycle's wheel angle for the path curvature a quarter second ahead)
-  plus Stanley feedback ``heading_error + atan(-k e / (v + 1))`` (``e`` = cross-track metres, + right);
+  a curvature feed-forward (the bicycle's wheel angle for the path curvature half a control period
+  ahead) plus Stanley feedback ``heading_error + atan(-k e / (v + 1))`` (``e`` = cross-track metres,
+  + right), the heading error taken against the tangent less the bicycle's slip angle on that curve;
   ``steer = angle / STEER_MAX``. Pure pursuit cut the tight junction corners onto the kerb.
 * **Longitudinal**: an IDM towards the lane's speed limit (lowered ahead of turning connectors) with
   the nearest obstacle as leader: the vehicle ahead, the stop line of a junction it has not been
@@ -21,13 +22,18 @@ import math
 
 import numpy as np
 
+from mtlfd.data.schema import MANOEUVRES
 from mtlfd.registries import EXPERTS
 from mtlfd.sim.dynamics import A_MAX, B_MAX, LENGTH_M, STEER_MAX, WIDTH_M
 from mtlfd.sim.traffic import FAR_M
 from mtlfd.sim.world import World
 
-#: Overtaking states.
-KEEP, OUT, BACK = 0, 1, 2
+#: Overtaking states (the ``manoeuvre`` codes of the dataset).
+KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
+
+#: Bumped whenever the expert drives differently for the same seed; ``expert.version`` in the sim
+#: config (and so the dataset card) names it, and a config naming another version is refused.
+EXPERT_VERSION = 2
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
 QUEUE_GAP_M = 20.0
@@ -42,6 +48,10 @@ class RuleBasedExpert:
         speed_margin: fraction of the speed limit it aims for.
         overtake: allow overtaking through the opposite lane.
         cross_gain: Stanley cross-track gain (1/s).
+        version: must equal :data:`EXPERT_VERSION` (a dataset made by an older expert is another dataset).
+
+    Raises:
+        ValueError: for another ``version``.
     """
 
     def __init__(
@@ -53,7 +63,13 @@ class RuleBasedExpert:
         speed_margin: float = 0.95,
         overtake: bool = True,
         cross_gain: float = 1.5,
+        version: int = EXPERT_VERSION,
     ) -> None:
+        if version != EXPERT_VERSION:
+            raise ValueError(
+                f"expert.version is {version!r}, but this rule_based expert is version {EXPERT_VERSION}; "
+                f"set expert.version={EXPERT_VERSION} (older versions cannot be reproduced)"
+            )
         self.a_max, self.b_comf, self.headway_s, self.min_gap_m = a_max, b_comf, headway_s, min_gap_m
         self.speed_margin, self.allow_overtake, self.cross_gain = speed_margin, overtake, cross_gain
         self.reset()
@@ -63,6 +79,11 @@ class RuleBasedExpert:
         self.state = KEEP
         self.passing: int = -1  # traffic row being overtaken
         self.overtakes = 0
+
+    @property
+    def manoeuvre(self) -> int:
+        """The lane manoeuvre behind the last controls (index into ``schema.MANOEUVRES``), for labels."""
+        return self.state
 
     def __call__(self, world: World) -> np.ndarray:
         """Clean controls (3,) float32 for the world's current state."""
@@ -78,16 +99,18 @@ class RuleBasedExpert:
     def _steer(self, world: World, offset: float) -> float:
         """Curvature feed-forward + Stanley feedback on heading and cross-track error (metres, + right)."""
         ego = world.ego
-        preview = world.route_s + 0.1 * ego.speed + 0.5  # about half a control period ahead
+        preview = world.route_s + 0.5 * ego.speed / world.cfg.record_hz  # half a control period ahead
         _, head = world.route.pose(np.array([preview - 0.5, preview + 0.5, world.route_s]))
         curvature = _wrap(float(head[1] - head[0]))  # rad per metre (the samples are 1 m apart)
         idx, _ = world.route.locate(np.array([preview]))
         on_road = not world.town.is_connector[world.route.lanes[idx[0]]]
         error = world.lateral - (offset if on_road else 0.0)
-        heading_error = _wrap(
-            float(head[2]) - ego.heading
-        )  # at the ego: a previewed heading would cut corners
-        feed_forward = math.atan(2.0 * math.tan(math.asin(np.clip(0.5 * curvature * LENGTH_M, -0.99, 0.99))))
+        # The bicycle's centre moves at heading + slip: on a curve of this curvature it runs on the
+        # path when its heading trails the tangent by the slip angle. Aiming the heading at the
+        # tangent itself put the car ~1 m inside every right turn (onto the corner's sidewalk).
+        slip = math.asin(np.clip(0.5 * curvature * LENGTH_M, -0.99, 0.99))
+        heading_error = _wrap(float(head[2]) - slip - ego.heading)  # at the ego: a previewed one cuts corners
+        feed_forward = math.atan(2.0 * math.tan(slip))
         delta = feed_forward + heading_error + math.atan(-self.cross_gain * error / (ego.speed + 1.0))
         return float(np.clip(delta / STEER_MAX, -1.0, 1.0))
 

@@ -12,7 +12,10 @@ rule rather than pairwise negotiation:
   that crosses or merges with its own is occupied or reserved, its exit lane has room (no blocking the
   box), and no approaching head on green with a higher-priority conflicting movement is waiting
   (priorities form a strict order, so two heads never yield to each other); a left turner that has
-  waited at the line may clear the junction on yellow or in the all-red after it, as drivers do;
+  waited at the line may clear the junction on yellow or in the all-red after it, as drivers do
+  (NPCs only: the ego stops for the red);
+* a grant is given back when the movement turns red before the vehicle reaches its line and it can
+  still stop comfortably;
 * a head that has waited more than ``deadlock_s`` ignores priorities (still never a conflict).
 
 Row 0 is the ego: the world writes its lane position and speed, and it takes part in occupancy,
@@ -244,15 +247,22 @@ class Traffic:
         lane, s, v = self.lane, self.s, self.v
         on_road = ~town.is_connector[lane]
         to_end = town.length[lane] - s
+        signal = lights[self.next_lane]  # the movement's own signal
+        ego = np.arange(len(lane)) == 0
+        # A grant taken on green / yellow is given back when the movement turns red while the
+        # vehicle is still before its line and can stop comfortably (it would run the red otherwise);
+        # NPCs keep it through the all-red clearance, which exists to let them clear the junction.
+        late = self.admitted & on_road & (signal == RED) & (~clearing[self.next_lane] | ego)
+        self.admitted &= ~(late & (to_end > v**2 / (2.0 * p.b_comf) + 0.5))
         heads = on_road & (self.leader_in_lane() < 0) & ~self.admitted
         heads[0] &= self.ego_on_route
         near = heads & (to_end < v**2 / (2.0 * p.b_comf) + 10.0)
         self.wait = np.where(near & (v < 0.5), self.wait + dt, np.where(near, self.wait, 0.0))
         waited = self.wait >= 1.0
-        signal = lights[self.next_lane]  # the movement's own signal
-        near &= (signal != RED) | (
-            clearing[self.next_lane] & waited
-        )  # others at a red neither go nor hold anyone up
+        # A left turner that has waited at the line may clear the junction in the all-red -- an NPC
+        # habit the ego does not share: for it that is a red-light entry. Others at a red neither go
+        # nor hold anyone up.
+        near &= (signal != RED) | (clearing[self.next_lane] & waited & ~ego)
         ids = np.flatnonzero(near)
         if len(ids) == 0:
             return
