@@ -1,13 +1,14 @@
 """`make quickstart`: the whole pipeline, CPU-sized, through the same commands a user types.
 
 1. ``mtlfd-generate``  expert demonstrations with DART noise in the tiny town (resumable);
-2. ``train.py -m``     the MT-LfD network (attention fusion, full auxiliary supervision) on them, as a
-                       one-job multirun (``--fusions attention,concat`` adds the no-attention baseline);
-3. ``mtlfd-evaluate``  each checkpoint, and the expert as the reference, closed-loop on the tiny suite;
-4. ``mtlfd-report``    the Figure 3 plots and a table with the closed-loop scores.
+2. ``mtlfd-dagger``    behaviour cloning on them (iteration 0), then DAgger iterations: the policy
+                       drives, the privileged expert labels every frame it sees, the frames join the
+                       data and the policy is fine-tuned; each iteration is scored closed-loop on the
+                       tiny suite next to the expert (``iterations.md`` / ``.png``);
+3. ``mtlfd-evaluate``  the final policy once more with an overlay video of one episode.
 
 Each step is a subprocess running the public command line, so what runs here is what the README
-shows. Rerunning continues: finished data is kept (the generator resumes), training restarts.
+shows. Rerunning continues where it stopped: the generator and DAgger resume from what is on disk.
 """
 
 from __future__ import annotations
@@ -35,100 +36,68 @@ def run(step: str, args: list[str]) -> float:
 
 
 def main() -> None:
-    """Runs the four steps into ``--out`` and prints where everything is."""
+    """Runs the steps into ``--out`` and ends with the headline: the policy's success next to the expert's."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--out", default="outputs/quickstart", help="folder for everything it writes")
-    # 300 steps learn the mean control (the policy never starts: behaviour cloning's inertia); 600 drive
-    parser.add_argument("--steps", type=int, default=600, help="training steps per variant")
-    parser.add_argument("--fusions", default="attention", help="comma-separated fusion variants to train")
     parser.add_argument("--episodes", type=int, default=12, help="demonstration episodes")
+    parser.add_argument("--beta", default="1.0,0.5,0.0", help="DAgger beta schedule (iteration 0 first)")
+    # iteration 0 needs the most: 300 steps never start the car (BC's inertia), 600 drive a little
+    parser.add_argument("--steps", default="1200,600,600", help="training steps per DAgger iteration")
+    parser.add_argument("--rollouts", type=int, default=12, help="DAgger rollout episodes per iteration")
     args = parser.parse_args()
     out = (ROOT / args.out).resolve()
-    data, multirun = out / "data", out / "train"
+    data, dagger = out / "data", out / "dagger"
     # a 128x72 camera: the small CNN trains ~6x faster than on 320x180 frames
     camera = ["sim.sensors.rgb.width=128", "sim.sensors.rgb.height=72"]
     common = ["sim=tiny", "data=tiny", f"data.path={data}", *camera]
     timings = {
         "generate": run(
             "generate",
-            [
-                PYTHON,
-                "-m",
-                "mtlfd.cli.generate",
-                *common,
-                f"episodes={args.episodes}",
-                f"hydra.run.dir={out}/generate",
-            ],
+            [PYTHON, "-m", "mtlfd.cli.generate", *common, f"episodes={args.episodes}",
+             f"hydra.run.dir={out}/generate"],
         ),
-        "train": run(
-            "train",
-            [
-                PYTHON,
-                "train.py",
-                "-m",
-                *common,
-                "encoder=small_cnn",
-                f"fusion={args.fusions}",
-                "aux=full",
-                f"trainer.max_steps={args.steps}",
-                "trainer.val_check_interval=100",
-                "data.generate=null",
-                "trainer.enable_progress_bar=false",
-                f"hydra.sweep.dir={multirun}",
-            ],
+        "dagger": run(
+            "dagger",
+            [PYTHON, "-m", "mtlfd.cli.dagger", *common, f"dagger.beta=[{args.beta}]",
+             f"dagger.steps=[{args.steps}]", f"dagger.episodes={args.rollouts}", "dagger.evaluate=true",
+             "trainer.enable_progress_bar=false", f"hydra.run.dir={dagger}"],
         ),
-    }
-    jobs = sorted(p for p in multirun.iterdir() if (p / "checkpoints" / "last.ckpt").is_file())
-    start = time.perf_counter()
-    for job in jobs:
-        run(
-            "evaluate",
-            [
-                PYTHON,
-                "-m",
-                "mtlfd.cli.evaluate",
-                "suite=tiny",
-                f"checkpoint={job}/checkpoints/last.ckpt",
-                "video=true",
-                f"hydra.run.dir={job}/eval",
-            ],
-        )
-    run(
-        "evaluate expert",
-        [
-            PYTHON,
-            "-m",
-            "mtlfd.cli.evaluate",
-            "suite=tiny",
-            "policy=expert",
-            f"hydra.run.dir={out}/expert_eval",
-        ],
-    )
-    timings["evaluate"] = time.perf_counter() - start
-    timings["report"] = run(
-        "report",
-        [
-            PYTHON,
-            "-m",
-            "mtlfd.cli.report",
-            f"multirun={multirun}",
-            f"out_dir={out}/report",
-            f"hydra.run.dir={out}/report_run",
-        ],
-    )
+    }  # fmt: skip
+    last = len(args.beta.split(",")) - 1
+    checkpoint = dagger / f"iter_{last}" / "train" / "checkpoints" / "last.ckpt"
+    timings["video"] = run(
+        "overlay video",
+        [PYTHON, "-m", "mtlfd.cli.evaluate", "suite=tiny", f"checkpoint={checkpoint}", "video=true",
+         "suite.cells=[[one_turn,empty]]", "suite.seeds=[0]", "workers=1",
+         f"hydra.run.dir={out}/video"],
+    )  # fmt: skip
     (out / "timings.json").write_text(json.dumps(timings, indent=2))
     print(
         "\n[quickstart] done in {:.0f} s ({})".format(
             sum(timings.values()), ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())
         )
     )
-    print(f"  dataset      {data}  (mtlfd-dataset info {data})")
-    for job in jobs:
-        print(f"  checkpoint   {job}/checkpoints/last.ckpt")
-        print(f"  metrics      {job}/metrics.csv")
-        print(f"  closed loop  {job}/eval/")
-    print(f"  expert       {out}/expert_eval/")
-    print(f"  report       {out}/report/report.md (+ Figure 3 PNGs)")
+    print(f"  dataset      {data}  (mtlfd-dataset info {dagger / 'data'}: demonstrations + rollouts)")
+    print(f"  checkpoint   {checkpoint}")
+    print(f"  metrics      {dagger}/iter_<k>/train/metrics.csv")
+    print(f"  closed loop  {dagger}/iter_<k>/eval/closed_loop.md, the expert: {dagger}/expert_eval/")
+    print(f"  video        {out}/video/videos/")
+    print(f"  report       {dagger / 'iterations.md'} (+ iterations.png)")
+    print(headline(dagger, last))
+
+
+def headline(dagger: Path, last: int) -> str:
+    """The policy's success x/N next to the expert's y/N on the same episodes, and where the report is."""
+    policy = json.loads((dagger / f"iter_{last}" / "eval" / "closed_loop.json").read_text())["episodes"]
+    expert = json.loads((dagger / "expert_eval" / "closed_loop.json").read_text())["episodes"]
+    wins = sum(bool(e["success"]) for e in policy)
+    expert_wins = sum(bool(e["success"]) for e in expert)
+    completion = sum(float(e["route_completion"]) for e in policy) / len(policy)
+    return (
+        f"\n[quickstart] policy success {wins}/{len(policy)} (route completion {completion:.2f}), "
+        f"expert {expert_wins}/{len(expert)} on the same tiny-suite episodes; "
+        f"report: {dagger / 'iterations.md'}"
+    )
 
 
 if __name__ == "__main__":
