@@ -39,7 +39,9 @@ def _options(loader, group: str) -> list[str]:
 def test_defaults_are_the_paper_model(hydra_ctx) -> None:
     cfg = OmegaConf.to_container(_compose(), resolve=True)
     assert cfg["model"]["encoder"]["type"] == "resnet50" and cfg["model"]["fusion"]["type"] == "attention"
-    assert cfg["aux"] == {"type": "full", "alpha": 0.1, "beta": 0.2, "gamma": 1e-5}
+    assert cfg["aux"] == {
+        "type": "full", "alpha": 0.1, "beta": 0.2, "gamma": 1e-5, "presence": 0.1, "speed": 0.0, "l2": "all"
+    }  # fmt: skip
     assert cfg["model"]["history"] == cfg["data"]["history"] == 6
     assert cfg["optim"]["lr"] == 3e-4
 
