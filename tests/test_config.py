@@ -121,6 +121,6 @@ def test_cli_prints_the_job_config() -> None:
 
 def test_cli_bad_input_is_one_line_before_any_work(tmp_path: Path) -> None:
     run = _train_py("encoder=small_cnn", "aux.alpha=-1", f"hydra.run.dir={tmp_path}/run")
-    assert run.returncode == 1
-    assert run.stderr.strip().splitlines()[-1] == "mtlfd-train: loss weight alpha=-1 must be >= 0"
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == ["mtlfd-train: loss weight alpha=-1 must be >= 0"]
     assert not (tmp_path / "run" / "checkpoints").exists()

@@ -159,5 +159,6 @@ def test_cli_info_and_show(real_dataset, tmp_path, capsys):
     main(["show", str(real_dataset), "--out", str(tmp_path / "pics"), "--count", "4"])
     assert (tmp_path / "pics" / "strip.png").stat().st_size > 10_000
     assert (tmp_path / "pics" / "histograms.png").stat().st_size > 10_000
-    with pytest.raises(SystemExit, match="no dataset at"):
+    with pytest.raises(SystemExit, match=r"^2$"):  # a user error: one sentence, exit code 2
         main(["info", str(tmp_path / "missing")])
+    assert "mtlfd-dataset: no dataset at" in capsys.readouterr().err

@@ -6,6 +6,7 @@ import os
 import re
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -14,9 +15,9 @@ import torch
 from mtlfd import plugins
 from mtlfd.models import build_network
 from mtlfd.paths import REPO_ROOT
-from mtlfd.plugins import load_plugins
+from mtlfd.plugins import PluginError, load_plugins
 from mtlfd.registries import FUSIONS
-from mtlfd.registry import RegistryError
+from mtlfd.registry import Registry, RegistryError
 from mtlfd.training.train import load_components
 
 DOC = REPO_ROOT / "docs" / "plugins.md"
@@ -87,6 +88,75 @@ def test_plugin_name_clash_is_an_error(tmp_path: Path, monkeypatch: pytest.Monke
     )
     load_components()
     monkeypatch.setenv("MTLFD_PLUGIN_DIRS", str(tmp_path))
-    with pytest.raises(RegistryError, match="fusion 'attention' is already registered"):
+    said = r"fusion 'attention' is already registered \(by mtlfd.models.fusion.attention\)"
+    with pytest.raises(
+        PluginError, match=rf"^plugin .*/clash/__init__.py:2 failed to load: RegistryError: {said}"
+    ):
         load_plugins()
     assert "clash" not in plugins._loaded and "mtlfd_plugin_clash" not in sys.modules  # nothing half-loaded
+
+
+def test_a_plugin_loaded_before_the_builtins_cannot_take_their_names() -> None:
+    reg = Registry("fusion")
+    sys.modules.setdefault("mtlfd_plugin_clash", types.ModuleType("mtlfd_plugin_clash"))
+    builtin = type("AttentionFusion", (), {"__module__": "mtlfd.models.fusion.attention"})
+    said = r"^fusion 'attention' of mtlfd_plugin_clash takes the name of a built-in \(mtlfd.models.fusion"
+    try:
+        reg.register("attention", type("Attention", (), {"__module__": "mtlfd_plugin_clash"}))
+        with pytest.raises(RegistryError, match=said + r".attention\); rename the plugin's fusion$"):
+            reg.register("attention", builtin)
+    finally:
+        sys.modules.pop("mtlfd_plugin_clash", None)
+
+
+def _plugin(root: Path, name: str, files: dict[str, str]) -> Path:
+    for rel, text in files.items():
+        (root / name / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / name / rel).write_text(text)
+    return root
+
+
+def test_a_broken_plugin_is_one_sentence_naming_its_file(tmp_path: Path, monkeypatch) -> None:
+    _plugin(tmp_path, "broken", {"__init__.py": "import torch\n\nx = torch.nope\n"})
+    monkeypatch.setenv("MTLFD_PLUGIN_DIRS", str(tmp_path))
+    with pytest.raises(
+        PluginError, match=r"^plugin .*/broken/__init__.py:3 failed to load: AttributeError: "
+    ):
+        load_plugins()
+
+
+def test_option_file_name_must_equal_the_registry_key(tmp_path: Path, monkeypatch) -> None:
+    _plugin(tmp_path, "misnamed", {
+        "__init__.py": "from mtlfd.models.fusion.concat import ConcatFusion\n"
+                       "from mtlfd.registries import FUSIONS\nFUSIONS.register('wide', ConcatFusion)\n",
+        "conf/fusion/wide_concat.yaml": "type: wide\n",
+    })  # fmt: skip
+    load_components()
+    monkeypatch.setenv("MTLFD_PLUGIN_DIRS", str(tmp_path))
+    with pytest.raises(PluginError, match=r"wide_concat.yaml: option file name 'wide_concat' must equal its "
+                       r"registry key, but it says type: wide; rename the file to wide.yaml"):  # fmt: skip
+        load_plugins()
+
+
+def test_an_option_naming_an_unregistered_key_is_refused(tmp_path: Path, monkeypatch) -> None:
+    _plugin(tmp_path, "unregistered", {"__init__.py": "", "conf/encoder/ghost.yaml": "type: ghost\n"})
+    load_components()
+    monkeypatch.setenv("MTLFD_PLUGIN_DIRS", str(tmp_path))
+    with pytest.raises(PluginError, match=r"ghost.yaml: type 'ghost' is not a registered encoder"):
+        load_plugins()
+
+
+def test_a_broken_plugin_breaks_commands_in_one_line_and_not_import(tmp_path: Path) -> None:
+    _plugin(tmp_path, "broken", {"__init__.py": "raise ImportError('needs the foo package')\n"})
+    clis = "mtlfd.cli.train, mtlfd.cli.evaluate, mtlfd.cli.generate, mtlfd.cli.report, mtlfd.cli.dataset"
+    heavy = "('torch', 'highway_env', 'lightning', 'mtlfd_plugin_broken')"
+    run = _run(["-c", f"import sys, {clis}; print(sorted(m for m in {heavy} if m in sys.modules))"], tmp_path)
+    assert run.returncode == 0 and run.stdout.strip() == "[]", run.stderr
+    train = _run(["-m", "mtlfd.cli.train", "--cfg", "job"], tmp_path)
+    assert train.returncode == 2
+    where = tmp_path / "broken" / "__init__.py"
+    assert train.stderr.strip().splitlines() == [
+        f"mtlfd-train: plugin {where}:1 failed to load: ImportError: needs the foo package"
+    ]
+    helped = _run(["-m", "mtlfd.cli.evaluate", "--help"], tmp_path)
+    assert helped.returncode == 0 and helped.stdout.startswith("evaluate is powered by Hydra")

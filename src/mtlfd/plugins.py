@@ -5,6 +5,11 @@ components in :mod:`mtlfd.registries`, and which may ship config option files un
 ``<package>/conf/<group>/<option>.yaml``. Those files are stored in Hydra's ConfigStore (the way
 Hydra's own launcher plugins ship their groups), so ``python train.py encoder=<option>`` and ``-m``
 sweeps find them without editing ``conf/``. Loading twice is harmless.
+
+Plugins are loaded by each command's ``main()`` and at the start of every worker process, never at
+``import mtlfd``: one broken plugin then breaks only the commands that load it, and ``--help`` stays
+fast. A plugin that fails to load raises :class:`PluginError`, one sentence naming the plugin's file
+(and line); so does an option file whose name is not the registry key it selects.
 """
 
 from __future__ import annotations
@@ -13,17 +18,36 @@ import importlib
 import importlib.util
 import logging
 import sys
-from importlib.metadata import entry_points
+import traceback
+from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from types import ModuleType
 
 from mtlfd.paths import plugin_dirs
-from mtlfd.registries import BUILTIN_MODULES
+from mtlfd.registries import BUILTIN_MODULES, CONFIG_GROUPS
 
 log = logging.getLogger(__name__)
 
 ENTRY_POINT_GROUP = "mtlfd.plugins"
 _loaded: dict[str, ModuleType] = {}
+
+
+class PluginError(RuntimeError):
+    """A plugin that cannot be loaded; the message names the plugin's file."""
+
+
+def _where(err: BaseException, root: Path | None) -> str:
+    """``file:line`` of the innermost traceback frame inside ``root`` (the plugin), else ``""``."""
+    frames = traceback.extract_tb(err.__traceback__)
+    inside = [f for f in frames if root is not None and Path(f.filename).resolve().is_relative_to(root)]
+    return f"{inside[-1].filename}:{inside[-1].lineno}" if inside else ""
+
+
+def _failure(err: BaseException, origin: str, root: Path | None) -> PluginError:
+    """A one-sentence PluginError for ``err`` raised while importing the plugin at ``origin``."""
+    where = _where(err, root) or origin
+    detail = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+    return PluginError(f"plugin {where} failed to load: {type(err).__name__}: {detail}")
 
 
 def load_builtins(*parts: str) -> None:
@@ -47,10 +71,22 @@ def _import_folder_plugin(path: Path) -> ModuleType:
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception:
+    except Exception as err:
         del sys.modules[name]
-        raise
+        raise _failure(err, str(path / "__init__.py"), path.resolve()) from err
     return module
+
+
+def _import_entry_point(ep: EntryPoint) -> ModuleType:
+    """Imports the module an ``mtlfd.plugins`` entry point names."""
+    name = ep.value.split(":")[0]
+    try:
+        return importlib.import_module(name)
+    except Exception as err:
+        spec = importlib.util.find_spec(name.split(".")[0]) if name not in sys.modules else None
+        root = Path(spec.origin).parent.resolve() if spec and spec.origin else None
+        dist = f" (from {ep.dist.name})" if getattr(ep, "dist", None) else ""
+        raise _failure(err, f"entry point '{ep.name} = {ep.value}'{dist}", root) from err
 
 
 def store_plugin_configs(conf_dir: Path, provider: str) -> list[str]:
@@ -62,9 +98,38 @@ def store_plugin_configs(conf_dir: Path, provider: str) -> list[str]:
     stored = []
     for file in sorted(conf_dir.glob("*/*.yaml")):
         group, option = file.parent.name, file.stem
-        store.store(group=group, name=option, node=OmegaConf.load(file), provider=provider)
+        node = OmegaConf.load(file)
+        check_option_file(file, node)
+        store.store(group=group, name=option, node=node, provider=provider)
         stored.append(f"{group}/{option}")
     return stored
+
+
+def check_option_file(file: Path, node: object) -> None:
+    """Enforces "option file name = registry key" for the groups of :data:`CONFIG_GROUPS`.
+
+    ``conf/fusion/gated.yaml`` must say ``type: gated``, and ``gated`` must be registered (by the
+    plugin or a built-in), so ``fusion=gated`` on the command line and the name in checkpoints,
+    tables and sweeps are the same word.
+
+    Raises:
+        PluginError: naming the file, its ``type`` and what would fix it.
+    """
+    group, option = file.parent.name, file.stem
+    registry = CONFIG_GROUPS.get(group)
+    if registry is None:
+        return
+    key = node.get("type") if hasattr(node, "get") else None
+    if key != option:
+        raise PluginError(
+            f"{file}: option file name '{option}' must equal its registry key, but it says type: {key}; "
+            f"rename the file to {key}.yaml or set type: {option}"
+        )
+    if key not in registry:
+        raise PluginError(
+            f"{file}: type '{key}' is not a registered {registry.kind}; register it in the plugin "
+            f"(valid names: {', '.join(registry.names())})"
+        )
 
 
 def _register_module_configs(module: ModuleType, provider: str) -> None:
@@ -77,7 +142,12 @@ def _register_module_configs(module: ModuleType, provider: str) -> None:
 
 
 def load_plugins() -> dict[str, ModuleType]:
-    """Imports folder plugins and entry-point plugins once; returns them by name."""
+    """Imports folder plugins and entry-point plugins once; returns them by name.
+
+    Raises:
+        PluginError: a plugin that fails to import (naming its file and line), registers a name
+            that is taken (a built-in's, say), or ships an option file whose name is not its key.
+    """
     for folder in plugin_dirs():
         for path in sorted(p for p in folder.iterdir() if (p / "__init__.py").is_file()):
             if path.name in _loaded:
@@ -87,7 +157,7 @@ def load_plugins() -> dict[str, ModuleType]:
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in _loaded:
             continue
-        _loaded[ep.name] = importlib.import_module(ep.value.split(":")[0])
+        _loaded[ep.name] = _import_entry_point(ep)
         _register_module_configs(_loaded[ep.name], provider=f"plugin:{ep.name}")
     return dict(_loaded)
 

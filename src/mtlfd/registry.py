@@ -47,6 +47,13 @@ class Registry(Generic[T]):
             if key in self._entries:
                 if self._entries[key] is target:  # re-importing the same module is harmless
                     return target
+                module = inspect.getmodule(target)
+                mine, theirs = (module.__name__ if module else ""), self._origins[key]
+                if mine.startswith("mtlfd.") and not theirs.startswith("mtlfd."):  # a plugin came first
+                    raise RegistryError(
+                        f"{self.kind} '{key}' of {theirs} takes the name of a built-in ({mine}); "
+                        f"rename the plugin's {self.kind}"
+                    )
                 raise RegistryError(
                     f"{self.kind} '{key}' is already registered (by {self._origins[key]}); pick another name"
                 )

@@ -3,17 +3,24 @@
 mtlfd-dataset info PATH               the card and label statistics as tables
 mtlfd-dataset show PATH --out DIR     picture strip + label histograms (PNG)
 mtlfd-dataset merge OUT SRC [SRC...]  copy the episodes of shard folders into one dataset
+mtlfd-dataset verify PATH             decode every chunk, check shapes, dtypes, finiteness and ranges
+
+A path that is not a readable dataset is one sentence with exit code 2 (``--debug`` for the trace);
+``verify`` lists every damaged file and exits with 1 when it finds any.
 """
 
 from __future__ import annotations
 
 import argparse
 import shutil
-import sys
 from pathlib import Path
 from typing import Any
 
+from mtlfd.cli.errors import run
 from mtlfd.data import store
+
+#: Exit code of ``verify`` when it finds damage.
+EXIT_DAMAGED = 1
 
 
 def info(path: str) -> dict[str, Any]:
@@ -42,6 +49,7 @@ def info(path: str) -> dict[str, Any]:
         "generator": card.get("generator"),
         "end reasons": card.get("done_reasons"),
         "created / updated": f"{card.get('created')} / {card.get('updated')}",
+        "verified": store.verification_status(path, card),
     }
     for key, value in rows.items():
         summary.add_row(key, str(value))
@@ -76,12 +84,18 @@ def merge(out: str, sources: list[str]) -> dict[str, Any]:
 
     Sources must share the identity (sim config, base seed, annotators), as shards of one plan do;
     an episode index present in ``out`` already is skipped (same seed, same episode).
+
+    Raises:
+        DatasetError: a source that is not a dataset (a mistyped path), or one made differently;
+            checked for every source before ``out`` is created.
     """
-    card = store.read_card(sources[0])
+    cards = [store.read_card(source) for source in sources]  # a mistyped source fails here
+    card = cards[0]
     made = {k: v for k, v in card.items() if k not in store.SUMMARY_KEYS}  # how the data was made
+    for source in sources:
+        store.create_store(source, made)  # refuses a source made differently (it exists: not created)
     store.create_store(out, made)
     for source in sources:
-        store.create_store(source, made)  # refuses a source made differently
         have = store.complete_episodes(out)
         for index, folder in store.complete_episodes(source).items():
             if index in have:
@@ -92,30 +106,64 @@ def merge(out: str, sources: list[str]) -> dict[str, Any]:
     return store.refresh_card(out)
 
 
+def verify(path: str) -> list[str]:
+    """Checks every chunk of ``path``, prints the verdict (every problem, one per line), notes it in
+    the card (``info`` shows it) and returns the problems."""
+    summary, problems = store.verify(path)
+    try:
+        store.record_verification(path, problems)
+    except OSError as err:  # a read-only dataset can still be checked
+        print(f"(could not note the verification in {Path(path) / store.CARD}: {err})")
+    files = sorted({problem.split(": ")[0] for problem in problems})
+    for problem in problems:
+        print(problem)
+    if problems:
+        print(
+            f"{path}: {len(problems)} problems in {len(files)} files; "
+            "regenerate or delete the damaged episodes"
+        )
+    else:
+        print(
+            f"{path}: {summary['episodes']} episodes, {summary['frames']} frames verified: every chunk "
+            "decodes, shapes and dtypes match the schema and the card, values are finite and in range"
+        )
+    return problems
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Command-line entry point; a dataset problem ends with one sentence and exit code 1."""
+    """Command-line entry point; a path that is not a dataset ends with one sentence and exit code 2."""
     parser = argparse.ArgumentParser(prog="mtlfd-dataset", description=__doc__.split("\n")[0])
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show the full trace of an error")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("info", help="print the card and label statistics").add_argument("path")
-    show_p = sub.add_parser("show", help="write a picture strip and label histograms")
+    sub.add_parser("info", parents=[common], help="print the card and label statistics").add_argument("path")
+    show_p = sub.add_parser("show", parents=[common], help="write a picture strip and label histograms")
     show_p.add_argument("path")
     show_p.add_argument("--out", required=True, help="folder for strip.png and histograms.png")
     show_p.add_argument("--count", type=int, default=8, help="frames in the strip")
-    merge_p = sub.add_parser("merge", help="merge shard folders into one dataset")
+    merge_p = sub.add_parser("merge", parents=[common], help="merge shard folders into one dataset")
     merge_p.add_argument("out")
     merge_p.add_argument("sources", nargs="+")
+    verify_p = sub.add_parser("verify", parents=[common], help="decode and check every chunk, list damage")
+    verify_p.add_argument("path")
     args = parser.parse_args(argv)
-    try:
+
+    def body() -> int:
         if args.command == "info":
             info(args.path)
         elif args.command == "show":
             for file in show(args.path, args.out, args.count):
                 print(file)
+        elif args.command == "verify":
+            return EXIT_DAMAGED if verify(args.path) else 0
         else:
             card = merge(args.out, args.sources)
             print(f"{args.out}: {card['episodes']} episodes, {card['frames']} frames")
-    except store.DatasetError as err:
-        sys.exit(f"mtlfd-dataset: {err}")
+        return 0
+
+    code = run("mtlfd-dataset", body, ["--debug"] if args.debug else [])
+    if code:
+        raise SystemExit(code)
 
 
 if __name__ == "__main__":

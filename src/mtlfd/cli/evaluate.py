@@ -18,14 +18,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from mtlfd.paths import config_dir
-from mtlfd.plugins import load_all
-
-load_all()
-
+from mtlfd.cli.errors import checking, hydra_cli
 
 #: The keys evaluation reads (the rest, e.g. ``paths`` and ``hydra``, is never resolved here).
 KEYS = ("suite", "sim", "policy", "checkpoint", "export", "expert", "workers", "device", "precision", "video",
@@ -151,19 +146,26 @@ def _training_run_dir(checkpoint: str | None) -> Path | None:
     return run if (run / ".hydra").is_dir() else None
 
 
-@hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="evaluate")
-def main(cfg: DictConfig) -> float:
-    """Evaluates; prints the table and where the results are; returns the mean driving score."""
-    from mtlfd.eval.policy import CheckpointError
+def task(cfg: DictConfig) -> float:
+    """Evaluates; prints the table and where the results are; returns the mean driving score.
 
-    try:
+    A bad suite, checkpoint, worker count or path is one sentence with exit code 2
+    (:mod:`mtlfd.cli.errors`).
+    """
+    from mtlfd.plugins import load_all
+
+    load_all()  # built-in suites and sim components, then plugins (e.g. a checkpoint's fusion)
+    with checking():
         results = evaluate(cfg)
-    except (CheckpointError, KeyError, ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"mtlfd-evaluate: {err.args[0] if err.args else err}") from None
     print(results["paths"]["markdown"].read_text())
     for key, value in results["paths"].items():
         print(f"{key}: {value}")
     return float(results["aggregate"][-1]["driving_score"]["mean"])
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point (``mtlfd-evaluate [overrides] [--debug]``); plugins load here, not at import."""
+    hydra_cli("mtlfd-evaluate", "evaluate", task, argv)
 
 
 if __name__ == "__main__":

@@ -2,46 +2,55 @@
 
 Resumable and shardable: rerun the same command after a crash, or launch ``-m shard=0,1,...`` with a
 Hydra launcher (joblib locally, submitit on SLURM) so several processes or machines fill one folder.
+Bad settings end with one sentence and exit code 2 before any episode is simulated
+(:mod:`mtlfd.cli.errors`); plugins (e.g. annotators) are loaded in :func:`main` and in every job
+and worker, never at import.
 """
 
 from __future__ import annotations
 
-import hydra
-from omegaconf import DictConfig
+from typing import Any
 
-from mtlfd.paths import config_dir
-from mtlfd.plugins import load_plugins
-
-load_plugins()  # plugin annotators and config groups must exist before Hydra composes
+from mtlfd.cli.errors import checking, hydra_cli
 
 
-def run(cfg: DictConfig) -> dict:
-    """Generates the dataset described by a composed ``generate`` config; returns the card."""
-    from mtlfd.data.generate import Plan, generate
+def preflight(cfg: Any) -> tuple[Any, dict[str, Any]]:
+    """Checks the plan, the sim config and the annotators; returns ``(plan, resolved sim config)``."""
+    from omegaconf import OmegaConf
 
-    plan = Plan(
-        episodes=cfg.episodes,
-        frames=cfg.frames,
-        base_seed=cfg.base_seed,
-        max_frames=cfg.max_frames,
-        workers=cfg.workers,
-        shard=cfg.shard,
-        num_shards=cfg.num_shards,
-    )
-    return generate(cfg.path, cfg.sim, plan, cfg.annotators, progress=cfg.progress)
+    from mtlfd.data.annotate import build_annotators
+    from mtlfd.data.generate import Plan, resolve_sim_config
+
+    with checking():
+        plan = Plan(
+            episodes=cfg.episodes,
+            frames=cfg.frames,
+            base_seed=cfg.base_seed,
+            max_frames=cfg.max_frames,
+            workers=cfg.workers,
+            shard=cfg.shard,
+            num_shards=cfg.num_shards,
+        )
+    with checking("sim"):
+        sim = resolve_sim_config(OmegaConf.to_container(cfg.sim, resolve=True))
+    with checking("annotators"):
+        annotators = cfg.annotators
+        build_annotators(OmegaConf.to_container(annotators, resolve=True) if annotators is not None else None)
+    return plan, sim  # the target folder is checked by generate() before the first episode
 
 
-@hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="generate")
-def main(cfg: DictConfig) -> None:
-    """Entry point; bad settings or an incompatible dataset end with one sentence and exit code 1."""
-    from mtlfd.data.store import DatasetError
-    from mtlfd.registry import RegistryError
+def task(cfg: Any) -> None:
+    """One Hydra job: preflight, then generate (or resume) and print the counts."""
+    from mtlfd.data.generate import generate
 
-    try:
-        card = run(cfg)
-    except (DatasetError, RegistryError, ValueError) as err:
-        raise SystemExit(f"mtlfd-generate: {err}") from None
+    plan, _ = preflight(cfg)
+    card = generate(cfg.path, cfg.sim, plan, cfg.annotators, progress=cfg.progress)
     print(f"{cfg.path}: {card['episodes']} episodes, {card['frames']} frames")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point (``mtlfd-generate [overrides] [--debug]``)."""
+    hydra_cli("mtlfd-generate", "generate", task, argv)
 
 
 if __name__ == "__main__":

@@ -13,11 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from mtlfd.eval.report import ReportError, write_report
-from mtlfd.paths import config_dir
+from mtlfd.cli.errors import hydra_cli
 
 
 def report(cfg: DictConfig | dict[str, Any]) -> dict[str, Any]:
@@ -26,6 +24,8 @@ def report(cfg: DictConfig | dict[str, Any]) -> dict[str, Any]:
     Raises:
         ReportError: no ``multirun`` given, or a folder that is missing or holds no finished job.
     """
+    from mtlfd.eval.report import ReportError, write_report
+
     plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     if not plain.get("multirun"):
         raise ReportError("pass the training multirun folder: mtlfd-report multirun=PATH")
@@ -33,16 +33,17 @@ def report(cfg: DictConfig | dict[str, Any]) -> dict[str, Any]:
     return write_report(plain["multirun"], out, plain.get("columns"), wandb=bool(plain.get("wandb")))
 
 
-@hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="report")
-def main(cfg: DictConfig) -> None:
-    """Builds the report and prints where it is (one sentence and exit code 1 on bad input)."""
-    try:
-        out = report(cfg)
-    except ReportError as err:
-        raise SystemExit(f"mtlfd-report: {err}") from None
+def task(cfg: DictConfig) -> None:
+    """Builds the report and prints where it is (a ``ReportError`` is one sentence, exit code 2)."""
+    out = report(cfg)
     print(out["markdown"].read_text())
     for path in (*out["plots"], out["markdown"], out["json"]):
         print(f"wrote {path}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point (``mtlfd-report multirun=PATH [overrides] [--debug]``)."""
+    hydra_cli("mtlfd-report", "report", task, argv)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ import zarr
 from zarr.codecs import BloscCodec
 
 from mtlfd.data.schema import ARRAYS, SCHEMA_VERSION, ArraySpec, episode_index, episode_name, validate_episode
-from mtlfd.names import AFFORDANCES, PRIMITIVES
+from mtlfd.names import AFFORDANCES, COMMANDS, PRIMITIVES
 
 CARD = "card.json"
 EPISODES = "episodes"
@@ -44,7 +44,7 @@ IDENTITY_KEYS: tuple[str, ...] = ("schema_version", "sim", "base_seed", "annotat
 #: Card keys recomputed from the episodes (the rest say how the dataset was made).
 SUMMARY_KEYS: tuple[str, ...] = (
     "schema_version", "created", "updated", "episodes", "frames", "seeds", "frames_per_episode",
-    "done_reasons", "label_stats", "finished",
+    "done_reasons", "label_stats", "finished", "verified",
 )  # fmt: skip
 
 
@@ -395,3 +395,169 @@ def _count(values: Iterable[str]) -> dict[str, int]:
     for value in values:
         counts[value or "max_frames"] = counts.get(value or "max_frames", 0) + 1
     return counts
+
+
+#: Allowed values of the arrays that have a range: array -> ((column or None, low, high, what), ...).
+#: ``mtlfd-dataset verify`` reports every frame outside them.
+VALUE_RANGES: dict[str, tuple[tuple[int | None, float, float, str], ...]] = {
+    "controls": ((0, -1.0, 1.0, "steer"), (1, 0.0, 1.0, "throttle"), (2, 0.0, 1.0, "brake")),
+    "executed": ((0, -1.0, 1.0, "steer"), (1, 0.0, 1.0, "throttle"), (2, 0.0, 1.0, "brake")),
+    "speed": ((None, 0.0, np.inf, "speed (m/s)"),),
+    "command": ((None, 0, len(COMMANDS) - 1, "command index"),),
+    "time": ((None, 0.0, np.inf, "time (s)"),),
+    "affordances": tuple(
+        (i, 0.0, 1.0, name) for i, name in enumerate(AFFORDANCES) if name.endswith("_fraction")
+    ),
+    "agents": ((0, 0, 2, "agent kind"),),
+}
+
+
+def _value_problems(key: str, data: np.ndarray) -> list[str]:
+    """Non-finite values and values outside :data:`VALUE_RANGES` of one decoded array."""
+    problems = []
+    bad = non_finite_frames(data)
+    if len(bad):
+        problems.append(f"non-finite values at {describe_frames(bad)}")
+    for column, low, high, what in VALUE_RANGES.get(key, ()):
+        values = data if column is None else data[..., column]
+        with np.errstate(invalid="ignore"):
+            outside = (values < low) | (values > high)
+        frames = np.flatnonzero(outside.reshape(len(values), -1).any(axis=1))
+        if len(frames):
+            example = values[frames[0]].flat[np.flatnonzero(outside[frames[0]])[0] if values.ndim > 1 else 0]
+            problems.append(f"{what} outside [{low}, {high}] at {describe_frames(frames)} (e.g. {example})")
+    return problems
+
+
+def _episode_frames(folder: Path) -> int | None:
+    """The frame count in an episode's metadata, ``None`` when that is unreadable."""
+    try:
+        return int(json.loads((folder / "zarr.json").read_text())["attributes"]["frames"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def verify_episode(folder: Path, camera: Mapping[str, Any] | None = None) -> list[str]:
+    """Every problem of one episode folder, each as ``"<file>: <what is wrong>"`` (empty when sound).
+
+    Decodes every chunk of every array and checks the dtype and shape against :data:`ARRAYS`, the
+    frame count against the episode's metadata, the camera size against the card's ``camera``
+    (``{"width", "height"}``), and the values for finiteness and :data:`VALUE_RANGES`.
+    """
+    problems: list[str] = []
+    frames = _episode_frames(folder)
+    if frames is None:
+        problems.append(f"{folder / 'zarr.json'}: episode metadata is unreadable or has no frame count")
+    present = sorted(p.name for p in folder.iterdir() if (p / "zarr.json").is_file())
+    for key in [*ARRAYS, *(k for k in present if k not in ARRAYS)]:
+        where = folder / key
+        if key not in present:
+            problems.append(f"{where}: array is missing")
+            continue
+        try:
+            array = zarr.open_array(where, mode="r")
+        except Exception as err:  # zarr raises several types for unreadable metadata
+            problems.append(f"{where / 'zarr.json'}: array metadata is corrupt ({err})")
+            continue
+        spec = ARRAYS.get(key)
+        shape = tuple(array.shape)
+        if spec is not None:
+            if np.dtype(array.dtype) != np.dtype(spec.dtype):
+                problems.append(f"{where}: dtype {array.dtype}, the schema says {spec.dtype}")
+            tail_ok = len(shape) == 1 + len(spec.tail) and all(
+                w is None or w == g for w, g in zip(spec.tail, shape[1:], strict=True)
+            )
+            if not tail_ok:
+                problems.append(
+                    f"{where}: shape {shape}, the schema says (T, {', '.join(map(str, spec.tail))})"
+                )
+        if frames is not None and shape and shape[0] != frames:
+            problems.append(f"{where}: {shape[0]} frames, the episode metadata says {frames}")
+        if key == "rgb" and camera and len(shape) == 4:
+            want = (int(camera.get("height", shape[1])), int(camera.get("width", shape[2])))
+            if shape[1:3] != want:
+                problems.append(
+                    f"{where}: frames are {shape[1]}x{shape[2]}, the card's camera is {want[0]}x{want[1]}"
+                )
+        blocks, damaged = [], False
+        for chunk in _expected_chunks(array):
+            if not (where / chunk).is_file():
+                problems.append(f"{where / chunk}: chunk file is missing")
+                damaged = True
+                continue
+            try:
+                block = array.get_block_selection(tuple(int(i) for i in chunk.parts[1:]))
+            except Exception as err:
+                problems.append(f"{where / chunk}: chunk is corrupt or truncated ({type(err).__name__})")
+                damaged = True
+                continue
+            if not (spec and spec.image):
+                blocks.append(np.asarray(block))
+        if blocks and not damaged and shape and shape[0] > 0:
+            problems.extend(f"{where}: {p}" for p in _value_problems(key, np.concatenate(blocks)))
+    return problems
+
+
+def verify(root: str | Path) -> tuple[dict[str, Any], list[str]]:
+    """Checks a whole dataset: the card, every complete episode (:func:`verify_episode`), the counts.
+
+    Returns:
+        ``(summary, problems)``: episodes and frames found, and every problem as
+        ``"<file>: <what is wrong>"`` (empty when the dataset is sound).
+
+    Raises:
+        DatasetError: when ``root`` is not a readable dataset at all (no folder, no card, other version).
+    """
+    root = Path(root)
+    card = read_card(root)
+    episodes = complete_episodes(root)
+    problems: list[str] = []
+    if not episodes:
+        problems.append(f"{root / EPISODES}: holds no complete episode")
+    camera = dict(((card.get("sim") or {}).get("sensors") or {}).get("rgb") or {})
+    frames = 0
+    for folder in episodes.values():
+        problems.extend(verify_episode(folder, camera))
+        frames += _episode_frames(folder) or 0
+    if card.get("episodes") not in (None, len(episodes)):
+        problems.append(f"{root / CARD}: says {card['episodes']} episodes, {len(episodes)} are on disk")
+    return {"episodes": len(episodes), "frames": frames}, problems
+
+
+def record_verification(root: str | Path, problems: list[str]) -> dict[str, Any]:
+    """Notes in the card when and with what outcome the dataset was verified (``info`` shows it).
+
+    The note carries a fingerprint of the episodes (:func:`episodes_fingerprint`): an episode added,
+    replaced or removed later changes it, so ``info`` can tell that the verification is out of date.
+    """
+    note = {
+        "at": _now(),
+        "ok": not problems,
+        "problems": len(problems),
+        "episodes": episodes_fingerprint(root),
+    }
+    return update_card(root, verified=note)
+
+
+def episodes_fingerprint(root: str | Path) -> str:
+    """A digest of the complete episodes' names and metadata times (changes when any is rewritten)."""
+    import hashlib
+
+    digest = hashlib.sha1()
+    for folder in complete_episodes(root).values():
+        digest.update(f"{folder.name}:{(folder / 'zarr.json').stat().st_mtime_ns};".encode())
+    return digest.hexdigest()
+
+
+def verification_status(root: str | Path, card: Mapping[str, Any] | None = None) -> str:
+    """One line for ``info``: verified and when, failed, out of date, or never verified."""
+    note = (card if card is not None else read_card(root)).get("verified")
+    if not isinstance(note, Mapping):
+        return "not verified (run mtlfd-dataset verify PATH)"
+    if note.get("episodes") != episodes_fingerprint(root):
+        return (
+            f"not verified since the last change (verified {note.get('at')}; run mtlfd-dataset verify PATH)"
+        )
+    if not note.get("ok"):
+        return f"FAILED at {note.get('at')}: {note.get('problems')} problems (run mtlfd-dataset verify PATH)"
+    return f"verified at {note.get('at')} (every chunk decodes; values finite, in range)"

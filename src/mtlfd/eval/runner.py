@@ -150,6 +150,9 @@ def _init_worker(policy_spec: PolicySpec) -> None:
 
     torch.set_num_threads(1)
     simlink.register()
+    from mtlfd.plugins import load_plugins
+
+    load_plugins()  # a fresh worker process has no plugin, and a checkpoint may need one
     _Worker.policy = policy_spec.build()
     _Worker.envs = {}
 
