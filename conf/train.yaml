@@ -35,6 +35,7 @@ model:
   fusion: ${fusion}
   feature_dim: 512  # encoder output is projected to this width before fusion
   channels_last: false  # true on GPUs for faster convolutions
+  compile: false  # torch.compile the network for training (trainer=gpu sets both; benchmarks/gpu_train.py)
   heads:
     affordances: {type: mlp, hidden: [256], dropout: 0.0}
     presence: {type: mlp, hidden: [256], dropout: 0.0}  # is each affordance's object there (null: off)

@@ -21,3 +21,8 @@ resumable_metrics:  # keeps metrics.csv exact across kill + resume
   _target_: mtlfd.training.callbacks.ResumableMetrics
 stop_on_non_finite:  # first NaN/inf loss or gradient: stop, naming the batch's episodes and frames
   _target_: mtlfd.training.callbacks.StopOnNonFinite
+run_time_estimate:  # a few steps in: measured s/step and how long the whole run takes here
+  _target_: mtlfd.training.callbacks.RunTimeEstimate
+  warmup: 1
+  steps: 3
+  cpu_warn_hours: 1.0  # on a CPU, longer runs also get the CPU-sized recipe

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import logging
 import math
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -10,6 +12,91 @@ import lightning.pytorch as pl
 import torch
 
 from mtlfd.training.loggers import ResumableCSVLogger
+
+log = logging.getLogger(__name__)
+
+#: The README's CPU-sized run, suggested when a long run starts on a CPU.
+CPU_RECIPE = (
+    "python train.py encoder=small_cnn sim=tiny data=tiny sim.sensors.rgb.width=128 "
+    "sim.sensors.rgb.height=72 trainer.max_steps=600 trainer.val_check_interval=100"
+)
+
+
+def format_duration(seconds: float) -> str:
+    """``42 s``, ``17 min``, ``5.3 h`` or ``2.1 days``: a duration a person reads at a glance."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 90 * 60:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 48 * 3600:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
+
+
+class RunTimeEstimate(pl.Callback):
+    """Says, a few steps into training, how long a step takes here and how long the whole run will take.
+
+    After ``warmup`` optimizer steps (first-step costs: allocation, cuDNN autotuning, compilation) it
+    times the next ``steps`` and logs ``s/step``, samples/s, and the time the remaining steps of
+    ``trainer.max_steps`` will take on this machine (validation not included). When the run is on a
+    CPU and would take longer than ``cpu_warn_hours``, it also names the CPU-sized recipe, since the
+    paper's model is sized for GPUs.
+
+    Args:
+        warmup: steps not timed.
+        steps: steps timed.
+        cpu_warn_hours: on a CPU, a run estimated longer than this gets the recipe pointer.
+        cpu_recipe: the command suggested instead.
+    """
+
+    def __init__(
+        self, warmup: int = 1, steps: int = 3, cpu_warn_hours: float = 1.0, cpu_recipe: str = CPU_RECIPE
+    ) -> None:
+        if warmup < 0 or steps < 1:
+            raise ValueError(f"RunTimeEstimate needs warmup >= 0 and steps >= 1, got {warmup}, {steps}")
+        self.warmup, self.steps = warmup, steps
+        self.cpu_warn_hours, self.cpu_recipe = cpu_warn_hours, cpu_recipe
+        self._start: float | None = None
+        self._first_step: int | None = None
+        self.estimate: dict[str, Any] | None = None
+
+    def on_train_batch_end(
+        self, trainer: pl.Trainer, pl_module: pl.LightningModule, outputs: Any, batch: Any, batch_idx: int
+    ) -> None:
+        if self.estimate is not None or trainer.sanity_checking:
+            return
+        if self._first_step is None:  # the step count before this (possibly resumed) run's first step
+            self._first_step = trainer.global_step - 1
+        done = trainer.global_step - self._first_step  # optimizer steps this run has taken
+        if done == self.warmup:
+            self._start = time.perf_counter()
+        elif done == self.warmup + self.steps and self._start is not None:
+            self._report(trainer, (time.perf_counter() - self._start) / self.steps, batch)
+
+    def _report(self, trainer: pl.Trainer, step_s: float, batch: Any) -> None:
+        device = trainer.strategy.root_device.type
+        size = batch["controls"].shape[0] if isinstance(batch, dict) and "controls" in batch else None
+        remaining = max(0, trainer.max_steps - trainer.global_step) if trainer.max_steps > 0 else None
+        self.estimate = {"step_s": step_s, "device": device, "remaining_steps": remaining}
+        parts = [f"measured {step_s:.3g} s/step on {device}"]
+        if size:
+            parts[0] += f" ({size * trainer.world_size / step_s:.1f} samples/s)"
+        if remaining is not None:
+            self.estimate["remaining_s"] = remaining * step_s
+            parts.append(
+                f"the remaining {remaining} steps take ~{format_duration(remaining * step_s)} "
+                "on this machine (validation not included)"
+            )
+        message = "; ".join(parts)
+        long_on_cpu = device == "cpu" and self.estimate.get("remaining_s", 0.0) > self.cpu_warn_hours * 3600
+        if long_on_cpu:
+            log.warning(
+                "%s. This model is sized for a GPU (trainer=gpu); on a CPU the CPU-sized recipe is: %s",
+                message,
+                self.cpu_recipe,
+            )
+        else:
+            log.info("%s", message)
 
 
 class ResumableMetrics(pl.Callback):

@@ -69,7 +69,8 @@ class MTLfDModule(pl.LightningModule):
 
     Args:
         model: config of :func:`mtlfd.models.build_network` (``history``, ``encoder``, ``fusion``, ...);
-            the speed head is added per :func:`resolve_heads`.
+            the speed head is added per :func:`resolve_heads`; ``channels_last`` converts the weights
+            to NHWC and ``compile`` wraps the network's forward in ``torch.compile`` (training speed only).
         loss: loss-weight preset, ``{"type": "full" | "none" | ..., alpha?, beta?, gamma?, presence?,
             speed?, l2?}`` (:mod:`mtlfd.training.losses`).
         optim: ``lr`` (default 3e-4, the paper's), ``betas``, ``weight_decay``, ``scheduler``
@@ -98,6 +99,10 @@ class MTLfDModule(pl.LightningModule):
         self.net = build_network(plain["model"])
         if plain["model"].get("channels_last"):
             self.net = self.net.to(memory_format=torch.channels_last)
+        if plain["model"].get("compile"):
+            # compiled in place: the parameters and state_dict keys stay those of the plain network, so
+            # checkpoints load into Policy and exports without torch.compile
+            self.net.compile()
         self._l2_params = l2_parameters(self.net, weights.l2)
         self.val_metrics = Figure3Metrics()
 
