@@ -1,7 +1,7 @@
 # DAgger with the privileged expert (docs/dagger.md): behaviour cloning on the demonstrations
 # (iteration 0), then iterations of policy rollouts labelled by the expert, aggregated and trained on.
 #   mtlfd-dagger                                       # tiny town, small CNN, 128x72 camera
-#   mtlfd-dagger experiment=drive_cpu                  # the CPU recipe (<= 60 min on 2 cores)
+#   mtlfd-dagger dagger=drive_cpu                      # the CPU recipe (<= 60 min on 2 cores)
 #   mtlfd-dagger 'dagger.beta=[1,0.5,0.25,0,0]' dagger.mode=retrain dagger.workers=4
 #   mtlfd-dagger hydra.run.dir=<its folder>            # a killed run continues where it stopped
 # Every train.py setting applies (encoder=, fusion=, aux=, data.sampling=, trainer.*, ...); the
@@ -9,35 +9,7 @@
 defaults:
   - train
   - suite: tiny
-  - override encoder: small_cnn
-  - override data: tiny
+  - dagger: tiny  # the recipe, conf/dagger/<name>.yaml: tiny (quickstart) | drive_cpu
   - _self_
 
 task_name: dagger
-
-sim:
-  sensors:
-    rgb: {width: 128, height: 72}  # the small CNN trains ~6x faster than on 320x180 frames
-data:
-  path: ${paths.data_dir}/demos_tiny_128x72
-  val_fraction: 0.1
-trainer:
-  val_check_interval: 200
-  enable_progress_bar: true
-
-dagger:
-  # beta_k = probability that a step executes the expert's action in iteration k's rollouts; beta[0]
-  # must be 1 (iteration 0 = the DART demonstrations), so the run has len(beta) iterations
-  beta: [1.0, 0.5, 0.0]
-  steps: [1200, 600, 600]  # optimizer steps per iteration (one value = the same for all)
-  episodes: 12  # rollouts recorded per iteration k >= 1
-  max_frames: ${data.generate.max_frames}
-  seed_base: 1000000  # rollout seeds: seed_base + 10000 k + j (apart from demonstration seeds)
-  mode: finetune  # finetune: from iteration k-1's weights | retrain: from scratch on the aggregate
-  drive: last  # the checkpoint of an iteration that drives the next rollouts and is scored: last | best
-  workers: 2  # parallel rollout / evaluation processes
-  evaluate: true  # score every iteration closed-loop on the suite (false: only the last)
-  # the expert takes over for takeover_s when the policy drifts out of its lane or stalls where the
-  # expert would drive (null: the policy drives until a collision / off-road ends the episode)
-  safety: {max_lateral_m: 1.0, stall_s: 2.0, stall_speed_ms: 0.5, go_throttle: 0.2, takeover_s: 3.0}
-  start: null  # a trained checkpoint to use as iteration 0's policy instead of training one

@@ -149,3 +149,27 @@ def test_iteration_table_and_plot(tmp_path: Path) -> None:
     assert paths["plot"].stat().st_size > 10_000
     assert paths["csv"].read_text().splitlines()[0].startswith("iteration,beta,episodes_added")
     assert json.dumps(rows[0])  # rows stay JSON-able
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            "dagger.beta=[1.0,1.2]",
+            "mtlfd-dagger: dagger.beta=[1.0, 1.2] must be a non-empty list of values in [0, 1]",
+        ),
+        ("dagger.start=/nowhere/last.ckpt", "mtlfd-dagger: dagger.start=/nowhere/last.ckpt does not exist"),
+        ("suite=nosuch", "Available options in 'suite': nocrash, tiny, town"),
+    ],
+)
+def test_bad_input_is_one_sentence_before_any_work(
+    override: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mtlfd.cli.dagger import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main([override, f"hydra.run.dir={tmp_path / 'run'}", f"data.path={tmp_path / 'demos'}"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "demos").exists() and not (tmp_path / "run" / "data").exists()  # nothing ran

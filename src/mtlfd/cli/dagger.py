@@ -13,11 +13,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from mtlfd.paths import config_dir
+from mtlfd.cli.errors import checking, hydra_cli
 
 
 def preflight(cfg: DictConfig) -> None:
@@ -79,20 +78,22 @@ def headline(rows: list[dict[str, Any]], run: Path) -> str:
     )
 
 
-@hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="dagger")
-def main(cfg: DictConfig) -> float:
-    """Checks everything, runs (or resumes) the DAgger loop, prints the headline; returns the last success."""
+def task(cfg: DictConfig) -> float:
+    """Checks everything (bad input: one sentence, exit code 2), runs or resumes the loop, prints the
+    headline; returns the last iteration's success rate."""
     from mtlfd.dagger.loop import DaggerRun
-    from mtlfd.eval.policy import CheckpointError
 
-    try:
+    with checking():
         preflight(cfg)
-    except (CheckpointError, KeyError, ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"mtlfd-dagger: {err.args[0] if err.args else err}") from None
     run = Path(HydraConfig.get().runtime.output_dir)
     rows = DaggerRun(cfg, run, progress=bool(cfg.trainer.get("enable_progress_bar", True)))()
     print(headline(rows, run))
     return float(rows[-1]["success"])
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point (``mtlfd-dagger [overrides] [--debug]``)."""
+    hydra_cli("mtlfd-dagger", "dagger", task, argv)
 
 
 if __name__ == "__main__":
