@@ -102,3 +102,23 @@ def test_durations_read_at_a_glance() -> None:
     assert [format_duration(s) for s in (42, 17 * 60, 5.3 * 3600, 2.1 * 86400)] == [
         "42 s", "17 min", "5.3 h", "2.1 days"
     ]  # fmt: skip
+
+
+def test_gpu_benchmark_runs_every_row_kind_on_the_cpu(tmp_path) -> None:
+    """benchmarks/gpu_train.py --smoke: data-only, pipeline, model-only and latency rows, tiny sizes."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "gpu_train.py"
+    spec = importlib.util.spec_from_file_location("gpu_train", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    results = bench.main(["--smoke", "--out", str(tmp_path)])
+    kinds = [r["row"] for r in results["training"]]
+    assert kinds == ["data only, 0 workers", "data only, 1 workers", "pipeline", "model only"]
+    assert all(r["samples_s"] > 0 for r in results["training"])
+    assert {(r["encoder"], r["precision"]) for r in results["latency"]} == {
+        ("small_cnn", "32"),
+        ("small_cnn", "bf16"),
+    }
+    assert "| pipeline | small_cnn | bf16-mixed | True | False |" in (tmp_path / "gpu_train.md").read_text()
