@@ -223,3 +223,19 @@ def test_rates_get_intervals_inside_unit_interval(tmp_path: Path) -> None:
     assert (
         figure.shape[1] == 2304
     )  # 3 x 6.4 in x 120 dpi: three panels: exact match, per-label accuracy, macro-F1
+
+
+def test_interventions_table_is_paired_by_seed(tmp_path: Path) -> None:
+    from mtlfd.eval.report import intervention_rows
+
+    root = tmp_path / "grid"
+    for seed in range(3):
+        _write_curves(root / str(seed), {"fusion": "attention", "seed": seed}, {"val/control_mse": [0.1]})
+        mse = {"none": 0.10 + 0.01 * seed, "gt": 0.08 + 0.01 * seed, "shuffle": 0.12 + 0.02 * seed}
+        (root / str(seed) / "interventions.json").write_text(json.dumps(mse))
+    rows = {r["mode"]: r for r in intervention_rows(load_jobs(root))}
+    assert rows["gt"]["mean"] == pytest.approx(-0.02) and rows["gt"]["negative"] == 3
+    assert rows["shuffle"]["mean"] == pytest.approx(0.03) and rows["shuffle"]["positive"] == 3
+    assert rows["gt"]["none_control_mse"] == pytest.approx(0.11)
+    table = write_report(root, tmp_path / "report")["markdown"].read_text()
+    assert "## Interventions" in table and "| default | gt | 3 | 0.1100 | -0.02000" in table

@@ -11,6 +11,7 @@ from fixtures_data import real_dataset_path
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from mtlfd.eval.intervention import run_interventions
 from mtlfd.eval.report import write_report
 from mtlfd.paths import REPO_ROOT, config_dir
 from mtlfd.training.train import load_components, validate_config
@@ -49,7 +50,8 @@ def test_figure3_experiments_compose_and_validate(experiment: str, encoder: str)
 def test_figure3_cpu_grid_runs_20_steps_and_reports(
     tmp_path_factory: pytest.TempPathFactory, tmp_path: Path
 ) -> None:
-    """The grid at 20 steps on one seed (6 jobs) on a small real dataset, then ``mtlfd-report`` on it."""
+    """The grid at 20 steps on one seed (6 jobs) on a small real dataset, the interventions on every
+    job, then ``mtlfd-report`` on it."""
     dataset = real_dataset_path(tmp_path_factory)
     sweep = tmp_path / "grid"
     args = [
@@ -61,7 +63,10 @@ def test_figure3_cpu_grid_runs_20_steps_and_reports(
         [sys.executable, str(REPO_ROOT / "train.py"), *args], capture_output=True, text=True, timeout=1500
     )
     assert run.returncode == 0, run.stderr[-3000:]
+    scored = run_interventions(sweep, max_batches=2)
+    assert len(scored) == 6 and all(set(m) == {"none", "gt", "shuffle", "zero"} for m in scored.values())
     out = write_report(sweep, tmp_path / "report")
     assert len(out["rows"]) == 6
     contrasts = {r["contrast"] for r in out["paired"]}
     assert {"full − no-attention", "full − no-aux"} <= contrasts
+    assert "## Interventions" in out["markdown"].read_text()

@@ -91,7 +91,6 @@ PAPER_CONTRASTS: dict[tuple[str, str, str, str], str] = {
 #: Per-job numbers compared in pairs (summary row key -> lower is better?).
 PAIRED_METRICS: dict[str, bool] = {
     "final_control_mse": True,
-    "best_control_mse": True,
     "auc_control_mse": True,
     "steps_to_target": True,
     "final_primitive_acc": False,
@@ -100,6 +99,8 @@ PAIRED_METRICS: dict[str, bool] = {
 }
 
 CLOSED_LOOP_FILE = "closed_loop.json"
+#: Written per job by ``python -m mtlfd.eval.intervention`` (mode -> val control MSE).
+INTERVENTIONS_FILE = "interventions.json"
 CLOSED_LOOP_KEYS: tuple[str, ...] = ("success", "route_completion", "driving_score", "infractions_per_km")
 
 
@@ -117,6 +118,7 @@ class Job:
     curves: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # key -> (steps, values)
     closed_loop: dict[str, float] = field(default_factory=dict)
     episodes: list[dict[str, Any]] = field(default_factory=list)  # closed-loop episode rows
+    interventions: dict[str, float] = field(default_factory=dict)  # mode -> val control MSE
 
 
 def read_overrides(job_dir: Path) -> list[str]:
@@ -247,6 +249,9 @@ def load_jobs(root: str | Path, columns: Mapping[str, str | None] | None = None)
             overall = scored["aggregate"][-1]
             job.closed_loop = {k: float(overall[k]["mean"]) for k in CLOSED_LOOP_KEYS}
             job.episodes = list(scored.get("episodes") or [])
+        intervened = job_dir / INTERVENTIONS_FILE
+        if intervened.is_file():
+            job.interventions = {k: float(v) for k, v in json.loads(intervened.read_text()).items()}
         if job.curves:
             jobs.append(job)
     if not jobs:
@@ -511,6 +516,47 @@ def paired_rows(
     return rows
 
 
+def intervention_rows(jobs: Sequence[Job]) -> list[dict[str, Any]]:
+    """Per variant and intervention mode: val control MSE under the mode minus without it, paired by
+    seed (mean, 95% t-interval, sign count). A guided network gets lower with ``gt`` and higher with
+    ``shuffle`` / ``zero``."""
+    rows = []
+    for variant, members in by_variant(jobs).items():
+        scored = [j.interventions for j in members if "none" in j.interventions]
+        modes = sorted({m for s in scored for m in s} - {"none"})
+        for mode in modes:
+            pairs = [(s[mode], s["none"]) for s in scored if mode in s]
+            diff = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
+            none_mse = float(np.mean([p[1] for p in pairs]))
+            rows.append({"variant": variant, "mode": mode, "none_control_mse": none_mse, **diff})
+    return rows
+
+
+def intervention_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The interventions as a markdown table (mode − none, paired by seed)."""
+    header = [
+        "variant",
+        "intervention",
+        "seeds",
+        "val control MSE (none)",
+        "mode − none [95% CI]",
+        "lower / higher",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        ci = "" if math.isnan(r["low"]) else f" [{r['low']:+.5f}, {r['high']:+.5f}]"
+        cells = [
+            r["variant"],
+            r["mode"],
+            str(r["n"]),
+            f"{r['none_control_mse']:.4f}",
+            f"{r['mean']:+.5f}{ci}",
+            f"{r['negative']} / {r['positive']}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _fmt(values: Sequence[float], digits: int = 4, rate: bool = False) -> str:
     """``mean ± ci95`` over seeds (just the mean for one seed); a rate as ``mean [low, high]`` with the
     t-interval clipped to [0, 1]."""
@@ -620,11 +666,20 @@ def write_report(
             "a better / b better: the 95% interval excludes 0 (lower MSE, steps and area are better; "
             "higher accuracy, success and driving score are better); undecided otherwise.\n",
         ]
+    interventions = intervention_rows(jobs)
+    if interventions:
+        sections += [
+            "## Interventions on the control path (val control MSE)\n",
+            intervention_table(interventions),
+            "gt: the labels feed the control path; shuffle: another window's labels; zero: zeros "
+            "(`python -m mtlfd.eval.intervention`). Guided: gt lowers the MSE, shuffle / zero raise it.\n",
+        ]
     sections.append("\n".join(f"![{p.stem}]({p.name})" for p in plots) + "\n")
     md = out / "report.md"
     md.write_text("\n".join(sections))
     js = out / "report.json"
     payload = {
+        "interventions": interventions,
         "multirun": str(multirun),
         "rows": rows,
         "paired": paired,

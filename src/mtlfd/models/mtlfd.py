@@ -35,6 +35,8 @@ DEFAULT_HEADS: dict[str, dict[str, Any]] = {
     "primitives": {"type": "mlp", "hidden": [256]},
     "controls": {"type": "control", "hidden": [256]},
 }
+#: Every head a model config may name (``presence`` and ``speed`` optional).
+HEAD_NAMES: tuple[str, ...] = ("affordances", "presence", "primitives", "controls", "speed")
 #: Keys of ``aux_override`` (see :meth:`MTLfDNet.forward`).
 OVERRIDE_KEYS: tuple[str, ...] = ("affordances", "presence", "primitives")
 #: ImageNet statistics, so a locally loaded torchvision stem sees the inputs it was trained on.
@@ -71,7 +73,8 @@ class MTLfDNet(nn.Module):
         self.control_head = heads["controls"]
         self.presence_head = heads.get("presence")
         self.speed_head = heads.get("speed")
-        if fusion.uses_spatial and not hasattr(encoder, "forward_spatial"):
+        self.uses_spatial = bool(getattr(fusion, "uses_spatial", False))  # plugins may not subclass Fusion
+        if self.uses_spatial and not hasattr(encoder, "forward_spatial"):
             raise ValueError(
                 f"fusion {type(fusion).__name__} attends over a spatial map, but encoder "
                 f"{type(encoder).__name__} has no forward_spatial(); pick an encoder that has one"
@@ -123,7 +126,7 @@ class MTLfDNet(nn.Module):
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
         extra: dict[str, torch.Tensor] = {}
-        if self.fusion.uses_spatial:
+        if self.uses_spatial:
             extra["spatial"] = self.encoder.forward_spatial(x)
             pooled = extra["spatial"].mean((2, 3))
         else:
@@ -199,6 +202,9 @@ def check_model_config(cfg: Mapping[str, Any]) -> None:
             f"encoder={cfg['encoder']['type']} has no forward_spatial(); pick another encoder or fusion"
         )
     heads = _active_heads(cfg)
+    unknown = set(heads) - set(HEAD_NAMES)
+    if unknown:
+        raise ValueError(f"unknown model.heads {sorted(unknown)}; valid: {', '.join(HEAD_NAMES)}")
     for name in ("affordances", "primitives", "controls"):
         if name not in heads:
             raise ValueError(f"model.heads.{name} is required; only presence and speed can be null")
@@ -250,9 +256,6 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         "controls": (fusion.control_dim, len(names.CONTROLS)),
         "speed": (feature_dim, 1),
     }
-    unknown = set(heads_cfg) - set(sizes)
-    if unknown:
-        raise ValueError(f"unknown model.heads {sorted(unknown)}; valid: {', '.join(sizes)}")
     heads = {
         name: HEADS.build(head, in_dim=sizes[name][0], out_dim=sizes[name][1])
         for name, head in heads_cfg.items()
