@@ -1,0 +1,185 @@
+"""Closed-loop driving: behaviour cloning against DAgger at equal training steps and frames, and the
+BC-failure options (oversampling, a speed head) against the default, over several training seeds.
+
+Every variant is one ``mtlfd-dagger`` run (BC is the one-iteration run ``dagger.beta=[1.0]``):
+
+* ``dagger``    the recipe's beta schedule and steps on the recipe's demonstrations;
+* ``bc``        one iteration of behaviour cloning for the same total steps, on demonstrations with
+                as many frames as the DAgger aggregate (a bigger DART dataset, generated once);
+* ``sampling``  DAgger with ``data.sampling={start: 4, turn: 2, halt: 2}``;
+* ``speed``     DAgger with the CILRS speed head, ``aux.speed=0.05``.
+
+Each run's final policy is scored on the tiny suite with evaluation seeds that no tuning looked at
+(``--eval-seeds``); success is pooled over training seeds with a Wilson 95% interval, route completion
+with a bootstrap interval over episodes, and per-seed values are listed. Writes
+``benchmarks/results/dagger_vs_bc.{json,md}``.
+
+    python benchmarks/dagger_vs_bc.py --out /tmp/dvb --seeds 0,1,2 --lanes 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+#: The tiny recipe, as the quickstart runs it.
+CAMERA = ["sim.sensors.rgb.width=128", "sim.sensors.rgb.height=72"]
+VARIANTS: dict[str, list[str]] = {
+    "dagger": [],
+    "sampling": ["data.sampling={start:4.0,turn:2.0,halt:2.0}"],
+    "speed": ["aux.speed=0.05"],
+}
+
+
+def dagger_cmd(run: Path, data: Path, seed: int, eval_seeds: str, extra: Sequence[str]) -> list[str]:
+    """One ``mtlfd-dagger`` run in ``run`` on demos ``data``, scored on ``eval_seeds`` only at the end."""
+    return [
+        sys.executable, "-m", "mtlfd.cli.dagger", f"hydra.run.dir={run}", f"data.path={data}", *CAMERA,
+        f"seed={seed}", f"suite.seeds=[{eval_seeds}]", "dagger.evaluate=false", "dagger.workers=1",
+        "trainer.enable_progress_bar=false", *extra,
+    ]  # fmt: skip
+
+
+def generate_cmd(data: Path, hydra_dir: Path, targets: Sequence[str]) -> list[str]:
+    """``mtlfd-generate`` of tiny-town demonstrations into ``data`` until ``targets`` (episodes/frames)."""
+    return [sys.executable, "-m", "mtlfd.cli.generate", "sim=tiny", "data=tiny", f"data.path={data}", *CAMERA,
+            *targets, f"hydra.run.dir={hydra_dir}", "progress=false"]  # fmt: skip
+
+
+def run(cmd: list[str], log: Path) -> float:
+    """Runs ``cmd`` (one torch thread), logging to ``log``; returns its wall time. Raises on failure."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    with open(log, "w") as out:
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
+        done = subprocess.run(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT)
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed (rc {done.returncode}); see {log}")
+    return time.perf_counter() - start
+
+
+def final_results(run_dir: Path) -> dict[str, Any]:
+    """The last iteration's closed-loop result and the run's table rows."""
+    rows = list(csv.DictReader((run_dir / "iterations.csv").open()))
+    last = int(rows[-1]["iteration"])
+    closed = json.loads((run_dir / f"iter_{last}" / "eval" / "closed_loop.json").read_text())
+    expert = json.loads((run_dir / "expert_eval" / "closed_loop.json").read_text())
+    return {"rows": rows, "episodes": closed["episodes"], "expert": expert["episodes"]}
+
+
+def summarize(name: str, per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
+    """Pooled success (Wilson) and route completion (bootstrap) of a variant, and per-seed rates."""
+    from mtlfd.eval.metrics import bootstrap_interval, wilson_interval
+
+    episodes = [e for r in per_seed.values() for e in r["episodes"]]
+    wins = sum(bool(e["success"]) for e in episodes)
+    completion = [float(e["route_completion"]) for e in episodes]
+    expert = [e for r in per_seed.values() for e in r["expert"]]
+    return {
+        "variant": name,
+        "successes": wins,
+        "episodes": len(episodes),
+        "success": wins / len(episodes),
+        "success_ci": wilson_interval(wins, len(episodes)),
+        "route_completion": sum(completion) / len(completion),
+        "route_completion_ci": bootstrap_interval(completion),
+        "per_seed_success": {
+            seed: sum(bool(e["success"]) for e in r["episodes"]) / len(r["episodes"])
+            for seed, r in per_seed.items()
+        },
+        "frames": {seed: int(r["rows"][-1]["frames_total"]) for seed, r in per_seed.items()},
+        "steps": {seed: sum(int(row["steps"]) for row in r["rows"]) for seed, r in per_seed.items()},
+        "expert_success": sum(bool(e["success"]) for e in expert) / max(len(expert), 1),
+    }
+
+
+def markdown(summaries: Sequence[Mapping[str, Any]], args: argparse.Namespace) -> str:
+    """The comparison table."""
+    lines = [
+        f"Closed loop on the tiny suite, evaluation seeds [{args.eval_seeds}] (never used for tuning), "
+        f"training seeds [{args.seeds}]; success pooled over seeds with a Wilson 95% interval, route "
+        "completion with a bootstrap 95% interval over episodes.\n",
+        "| variant | success | 95% CI | success per seed | route completion | 95% CI | frames trained on | steps | expert |",  # noqa: E501
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summaries:
+        per_seed = ", ".join(f"{v:.2f}" for v in s["per_seed_success"].values())
+        frames = "/".join(str(v) for v in s["frames"].values())
+        steps = "/".join(str(v) for v in s["steps"].values())
+        lines.append(
+            f"| {s['variant']} | {s['successes']}/{s['episodes']} = {s['success']:.2f} | "
+            f"[{s['success_ci'][0]:.2f}, {s['success_ci'][1]:.2f}] | {per_seed} | "
+            f"{s['route_completion']:.3f} | [{s['route_completion_ci'][0]:.3f}, "
+            f"{s['route_completion_ci'][1]:.3f}] | {frames} | {steps} | {s['expert_success']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    """Generates the demos, runs every (variant, seed) in ``--lanes`` parallel lanes, writes results."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("outputs/dagger_vs_bc"))
+    parser.add_argument("--seeds", default="0,1,2", help="training seeds")
+    parser.add_argument("--eval-seeds", default="10,11,12,13,14", help="tiny-suite seeds to score on")
+    parser.add_argument("--variants", default="dagger,bc,sampling,speed")
+    parser.add_argument("--episodes", type=int, default=12, help="DAgger's demonstration episodes")
+    parser.add_argument("--lanes", type=int, default=2, help="runs at a time (one core each)")
+    parser.add_argument("--extra", default="", help="space-separated overrides for every run")
+    args = parser.parse_args()
+    out = args.out.resolve()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    variants = args.variants.split(",")
+    extra = args.extra.split()
+    demos = out / "demos"
+    run(
+        generate_cmd(demos, out / "gen", [f"episodes={args.episodes}", "frames=null"]),
+        out / "logs" / "gen.log",
+    )
+
+    def job(variant: str, seed: int) -> None:
+        run_dir = out / variant / f"seed{seed}"
+        run(dagger_cmd(run_dir, demos, seed, args.eval_seeds, [*VARIANTS[variant], *extra]),
+            out / "logs" / f"{variant}_{seed}.log")  # fmt: skip
+
+    dagger_like = [v for v in variants if v != "bc"]
+    with ThreadPoolExecutor(args.lanes) as pool:
+        list(pool.map(lambda vs: job(*vs), [(v, s) for s in seeds for v in dagger_like]))
+        if "bc" in variants:
+            # BC at equal frames and steps: a DART dataset as big as DAgger's aggregate (+ its val set)
+            reference = final_results(out / "dagger" / f"seed{seeds[0]}")
+            val_card = json.loads((out / "dagger" / f"seed{seeds[0]}" / "val" / "card.json").read_text())
+            frames = int(reference["rows"][-1]["frames_total"]) + int(val_card["frames"])
+            steps = sum(int(r["steps"]) for r in reference["rows"])
+            bc_demos = out / "demos_bc"
+            gen_bc = generate_cmd(bc_demos, out / "gen_bc", ["episodes=null", f"frames={frames}"])
+            run(gen_bc, out / "logs" / "gen_bc.log")
+            bc = [
+                (seed, dagger_cmd(out / "bc" / f"seed{seed}", bc_demos, seed, args.eval_seeds,
+                                  ["dagger.beta=[1.0]", f"dagger.steps=[{steps}]", *extra]))
+                for seed in seeds
+            ]  # fmt: skip
+            list(pool.map(lambda sc: run(sc[1], out / "logs" / f"bc_{sc[0]}.log"), bc))
+    summaries = [
+        summarize(v, {s: final_results(out / v / f"seed{s}") for s in seeds})
+        for v in ["bc", *dagger_like] if v in variants
+    ]  # fmt: skip
+    results = HERE / "results"
+    results.mkdir(exist_ok=True)
+    (results / "dagger_vs_bc.json").write_text(json.dumps(summaries, indent=2))
+    (results / "dagger_vs_bc.md").write_text(markdown(summaries, args))
+    print(markdown(summaries, args))
+
+
+if __name__ == "__main__":
+    main()
