@@ -1,6 +1,9 @@
 # @package _global_
-# The CPU recipe (docs/dagger.md): demonstrations, behaviour cloning and DAgger in the default town,
-# sized to finish in <= 60 min on a 2-core CPU.   mtlfd-dagger dagger=drive_cpu
+# The CPU recipe (docs/dagger.md): demonstrations, behaviour cloning and three DAgger iterations in the
+# default town with the small CNN on a 128x72 camera, sized for <= 60 min on a 2-core CPU.
+#   mtlfd-dagger dagger=drive_cpu
+# Then score it on both suites with seeds it never saw (docs/benchmark.md):
+#   mtlfd-evaluate suite=town checkpoint=<run>/iter_3/train/checkpoints/last.ckpt 'suite.seeds=[10,11,12]'
 defaults:
   - override /sim: default
   - override /data: default
@@ -8,8 +11,31 @@ defaults:
   - override /encoder: small_cnn
 sim:
   sensors:
-    rgb: {width: 128, height: 72}
+    rgb: {width: 128, height: 72}  # the small CNN trains ~6x faster than on 320x180 frames
 data:
   path: ${paths.data_dir}/demos_drive_cpu
+  batch_size: 16
+  val_fraction: 0.08
+  generate:
+    frames: 18000   # ~30 default-town episodes, ~3 min with 2 workers
+    max_frames: 600  # 100 s per episode: starts, junctions and traffic rather than long cruises
+    workers: 2
+model:
+  feature_dim: 256
+trainer:
+  val_check_interval: 400
+# scored in the loop on a small slice of the town suite (6 episodes); the full evaluation comes after
+suite:
+  seeds: [0]
+  episodes: 1
+  cells:
+    - [straight, empty]
+    - [one_turn, empty]
+    - [navigation_dynamic, regular]
 dagger:
   beta: [1.0, 0.5, 0.25, 0.0]
+  steps: [3000, 1200, 1200, 1200]
+  episodes: 12
+  max_frames: 600
+  workers: 2
+  evaluate: false  # only the last iteration is scored in the loop (time budget)
