@@ -19,7 +19,17 @@ SECTIONS = (
     ("data_pipeline", "Dataset on disk and the DataModule", "data_pipeline.py"),
     ("train_step", "Training step: Lightning vs a hand-written PyTorch loop", "train_step.py"),
     ("policy_latency_cpu", "Policy step latency vs bare model forward", "policy_latency.py"),
+    ("export_runtime_cpu", "Exported policies: onnxruntime vs torch eager", "export_runtime.py"),
+    ("gpu_train", "GPU training throughput, policy latency and memory", "gpu_train.py"),
 )
+#: What a section says while its script has not run (default: ``_not run yet_``).
+NOT_RUN = {
+    "gpu_train": "**Not measured: no GPU was available to the sessions that prepared this script.** "
+    "`benchmarks/gpu_train.py` is ready (at most ~8 minutes on one GPU; its `--smoke` mode runs every "
+    "code path on a CPU in `tests/test_training_gpu_path.py`). The target it checks: at least 3,000 "
+    "samples/s for ResNet-50 on 18x180x320 inputs on one H100 with the data pipeline included, with "
+    "the data-only rows well above the pipeline rows (data loading never the bottleneck).",
+}
 
 
 def collect(results: Path = HERE / "results") -> str:
@@ -34,7 +44,7 @@ def collect(results: Path = HERE / "results") -> str:
     ]
     for stem, title, script in SECTIONS:
         table = results / f"{stem}.md"
-        body = table.read_text().strip() if table.is_file() else "_not run yet_"
+        body = table.read_text().strip() if table.is_file() else NOT_RUN.get(stem, "_not run yet_")
         parts.append(
             f"## {title}\n\n`python benchmarks/{script}` -> `benchmarks/results/{stem}.md`\n\n{body}\n"
         )

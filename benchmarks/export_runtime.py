@@ -4,9 +4,10 @@ For each encoder and camera size a randomly initialised checkpoint (attention fu
 exported with ``mtlfd-export``'s code, then ``Policy.act(obs)`` is timed on the same observations for:
 
 * torch eager fp32 (``Policy.from_checkpoint``) and torch bf16 autocast (its reduced precision on CPU);
-* onnxruntime fp32 (``Policy.from_export``) and onnxruntime int8 (``quantize_dynamic`` of the same
-  graph: int8 weights, activations quantised on the fly — onnxruntime's reduced precision on CPU;
-  fp16 kernels are GPU-only there).
+* onnxruntime fp32 (``Policy.from_export``) and onnxruntime int8 (static QDQ quantisation of the
+  same graph, calibrated on 16 random windows — onnxruntime's reduced precision on CPU; its fp16
+  kernels are GPU-only). The int8 control difference is indicative only: a random network
+  calibrated on random frames is not a trained one on recorded windows.
 
 Calls are interleaved so every runtime sees the same machine load; the max control difference
 against torch fp32 over the timed steps is reported with each row.
@@ -51,12 +52,32 @@ def write_checkpoint(path: Path, encoder: str, height: int, width: int, history:
     return path
 
 
-def quantized_copy(export_dir: Path, out_dir: Path) -> Path:
-    """The export with its graph replaced by onnxruntime's dynamic int8 quantisation of it."""
-    from onnxruntime.quantization import QuantType, quantize_dynamic
+def quantized_copy(export_dir: Path, out_dir: Path, windows: list[dict[str, np.ndarray]]) -> Path:
+    """The export with its graph replaced by onnxruntime's static int8 quantisation of it.
+
+    QDQ format, per-channel int8 weights, uint8 activations whose ranges are calibrated on
+    ``windows`` (graph input feeds). Static int8 runs onnxruntime's integer convolution kernels;
+    dynamic quantisation (int8 weights, activations quantised on the fly) was measured 2-3 x
+    *slower* than fp32 here, so it is not the reduced precision to compare.
+    """
+    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    class Windows(CalibrationDataReader):
+        def __init__(self) -> None:
+            self.items = iter(windows)
+
+        def get_next(self) -> dict[str, np.ndarray] | None:
+            return next(self.items, None)
 
     shutil.copytree(export_dir, out_dir, dirs_exist_ok=True)
-    quantize_dynamic(export_dir / "policy.onnx", out_dir / "policy.onnx", weight_type=QuantType.QInt8)
+    prepared = out_dir / "prepared.onnx"
+    quant_pre_process(str(export_dir / "policy.onnx"), str(prepared))
+    quantize_static(
+        str(prepared), str(out_dir / "policy.onnx"), Windows(), quant_format=QuantFormat.QDQ,
+        per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+    )  # fmt: skip
+    prepared.unlink()
     return out_dir
 
 
@@ -66,17 +87,23 @@ def measure(encoder: str, height: int, width: int, args: argparse.Namespace, wor
     start = time.perf_counter()
     onnx_dir = export_checkpoint(ckpt, work / f"{encoder}_{width}_onnx", "onnx").parent
     export_s = time.perf_counter() - start
-    policies = {
-        "torch fp32": Policy.from_checkpoint(ckpt),
-        "torch bf16": Policy.from_checkpoint(ckpt, precision="bf16"),
-        "onnxruntime fp32": Policy.from_export(onnx_dir),
-        "onnxruntime int8": Policy.from_export(quantized_copy(onnx_dir, work / f"{encoder}_{width}_int8")),
-    }
     rng = np.random.default_rng(0)
     steps = [
         {"rgb": rng.integers(0, 256, (height, width, 3), np.uint8), "speed": [6.0], "command": i % 4}
         for i in range(args.warmup + args.repeats)
     ]
+    calibration = [
+        {"frames": rng.integers(0, 256, (1, 6, height, width, 3), np.uint8),
+         "speed": np.array([6.0], np.float32), "command": np.array([i % 4], np.int64)}
+        for i in range(16)
+    ]  # fmt: skip
+    int8_dir = quantized_copy(onnx_dir, work / f"{encoder}_{width}_int8", calibration)
+    policies = {
+        "torch fp32": Policy.from_checkpoint(ckpt),
+        "torch bf16": Policy.from_checkpoint(ckpt, precision="bf16"),
+        "onnxruntime fp32": Policy.from_export(onnx_dir),
+        "onnxruntime int8": Policy.from_export(int8_dir),
+    }
     times: dict[str, list[float]] = {name: [] for name in policies}
     controls: dict[str, list[np.ndarray]] = {name: [] for name in policies}
     for i, obs in enumerate(steps):

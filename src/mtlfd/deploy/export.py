@@ -9,7 +9,7 @@ The exported graph starts where the camera ends: ``frames`` is the last ``histor
 as the camera gives them, uint8 (B, T, H, W, 3), oldest first. Everything training did to them
 happens inside the graph — the (T, 3) channel stacking, the [0, 1] scaling and the ImageNet
 normalisation of :class:`mtlfd.models.MTLfDNet` — so a ROS node or a C++ stack only keeps a ring
-buffer of T frames (the first frame repeated at an episode start, as :class:`mtlfd.eval.Policy`
+buffer of T frames (the first frame repeated at an episode start, as :class:`mtlfd.eval.policy.Policy`
 does). ``speed`` is float32 (B,) in m/s and ``command`` int64 (B,) indexes ``names.COMMANDS``.
 
 The outputs are the network's own, by name: ``controls`` (B, 3), ``affordances`` (B, 13,

@@ -1,7 +1,7 @@
 """Run exported policies: onnxruntime for ONNX artifacts, ``torch.jit`` for TorchScript ones.
 
 :class:`ExportedModel` is the artifact as a function of numpy arrays (what a non-mtlfd consumer
-does, in a dozen lines); :class:`ExportedPolicy` puts it behind the :class:`mtlfd.eval.Policy` API,
+does, in a dozen lines); :class:`ExportedPolicy` puts it behind the :class:`mtlfd.eval.policy.Policy` API,
 so ``mtlfd-evaluate export=<folder>`` and the overlays drive it like a checkpoint.
 """
 
