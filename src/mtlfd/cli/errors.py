@@ -65,6 +65,8 @@ def checking(section: str = "") -> Iterator[None]:
 
 def message(err: BaseException) -> str:
     """The exception's text on one line (Hydra's multi-line option lists joined with commas)."""
+    while type(err).__name__ == "InstantiationException" and err.__cause__ is not None:
+        err = err.__cause__  # Hydra's "Error in call to target ..." wraps the real sentence
     text = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
     parts: list[str] = []
     listing = False
@@ -79,7 +81,9 @@ def message(err: BaseException) -> str:
             continue
         listing = line.endswith(":")
         parts.append(line)
-    return "; ".join(parts) or type(err).__name__
+    return "; ".join(
+        part.removesuffix(".") if i < len(parts) - 1 else part for i, part in enumerate(parts)
+    ) or (type(err).__name__)
 
 
 def debug_requested(argv: list[str]) -> bool:

@@ -22,7 +22,8 @@ def check_data(data: Mapping[str, Any]) -> None:
     """The data config: the DataModule's own argument checks, and a ``data.path`` that is a dataset.
 
     A missing dataset is fine when ``data.generate`` will make it; an existing folder must be a
-    dataset (or, with generation on, empty), so a mistyped path fails now, not after generating.
+    dataset (or, with generation on, empty), so a mistyped path fails now, not after generating. The
+    labels of a finished dataset are read and checked finite (frames are decoded at setup).
     """
     from mtlfd.data import store
     from mtlfd.data.datamodule import DemoDataModule
@@ -44,6 +45,10 @@ def check_data(data: Mapping[str, Any]) -> None:
     except store.DatasetError:
         if not generate:
             raise  # else: the dataset is made by the run; its arguments were checked before the card
+    if (path / store.CARD).is_file() and (not generate or store.read_card(path).get("finished")):
+        from mtlfd.data.windows import load_labels
+
+        load_labels(store.DemoStore(path))  # labels are small: a NaN fails now, not in the first step
 
 
 def check_trainer(trainer: Mapping[str, Any]) -> None:
@@ -72,7 +77,10 @@ def check_model(model: Mapping[str, Any], sim: Mapping[str, Any]) -> None:
     from mtlfd.models import build_network
 
     with torch.device("meta"):
-        net = build_network(model)
+        try:
+            net = build_network(model)
+        except RuntimeError as err:  # torch's word for an impossible layer (a negative width, say)
+            raise ValueError(f"the network cannot be built from this config: {err}") from err
         camera = (sim.get("sensors") or {}).get("rgb") or {}
         frames = torch.zeros(
             2, int(model["history"]), 3, int(camera.get("height", 36)), int(camera.get("width", 64))

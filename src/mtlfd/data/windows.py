@@ -168,6 +168,22 @@ def check_labels_finite(labels: Mapping[str, np.ndarray], ids: Mapping[str, np.n
             )
 
 
+def load_labels(store: DemoStore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
+    """The training labels of every episode, checked finite (small: no frames are decoded).
+
+    Returns:
+        ``(labels, starts, ids)``: label arrays back to back, the (E+1,) episode offsets and the
+        :data:`ID_KEYS` arrays.
+
+    Raises:
+        DatasetError: a missing or damaged label chunk. NonFiniteError: a NaN or an infinity.
+    """
+    labels, starts = store.load([k for k in TRAINING_KEYS if k != "rgb"])
+    ids = frame_ids(list(store.episodes), starts)
+    check_labels_finite(labels, ids, str(store.root))
+    return labels, starts, ids
+
+
 def load_windows(
     path: str, history: int, val_fraction: float, memory_budget_gb: float
 ) -> tuple[WindowDataset, WindowDataset, DemoStore]:
@@ -178,9 +194,7 @@ def load_windows(
         NonFiniteError: if a label holds a NaN or an infinity, naming the episode and the array.
     """
     store = DemoStore(path)
-    labels, starts = store.load([k for k in TRAINING_KEYS if k != "rgb"])
-    ids = frame_ids(list(store.episodes), starts)
-    check_labels_finite(labels, ids, path)
+    labels, starts, ids = load_labels(store)
     height, width = store.image_shape()
     frame_bytes = int(starts[-1]) * height * width * 3
     frames: np.ndarray | ZarrFrames
