@@ -86,6 +86,7 @@ def test_prepare_links_demos_and_holds_out_whole_last_episodes(tmp_path: Path) -
     assert sorted(store.complete_episodes(val)) == [3, 4]  # 60 of 180 frames >= 20%
     assert all(p.is_symlink() for p in store.complete_episodes(data).values())
     assert store.read_card(data)["frames"] == 120 and store.read_card(val)["frames"] == 60
+    assert store.read_card(data)["sources"] == {"expert": {"episodes": 3, "frames": 120}}
     collect.prepare(tmp_path / "run", demos, val_fraction=0.2)  # idempotent (a resumed run)
     assert sorted(store.complete_episodes(data)) == [0, 1, 2]
     rows = collect.source_statistics(data)

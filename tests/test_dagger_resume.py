@@ -65,6 +65,7 @@ def test_killed_run_resumes_at_the_same_iteration(tmp_path: Path) -> None:
     assert {a["source"] for a in attrs} == {"dagger"} and {a["iteration"] for a in attrs} == {1}
     assert {a["beta"] for a in attrs} == {0.5} and len({a["checkpoint_sha256"] for a in attrs}) == 1
     assert (run / "iter_0/train/summary.json").stat().st_mtime_ns == trained_at  # not trained again
+    assert store.read_card(run / "data")["sources"]["dagger/1"]["episodes"] == 3  # the card covers them
     rows = list(csv.DictReader((run / "iterations.csv").open()))
     assert [r["iteration"] for r in rows] == ["0", "1"] and rows[1]["episodes_added"] == "3"
     assert (run / "iterations.png").is_file()

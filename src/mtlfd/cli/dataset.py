@@ -48,6 +48,9 @@ def info(path: str) -> dict[str, Any]:
         "expert": sim.get("expert"),
         "generator": card.get("generator"),
         "end reasons": card.get("done_reasons"),
+        "sources (episodes / frames)": ", ".join(
+            f"{k} {v['episodes']} / {v['frames']}" for k, v in store.source_counts(demos).items()
+        ),
         "created / updated": f"{card.get('created')} / {card.get('updated')}",
         "verified": store.verification_status(path, card),
     }

@@ -384,10 +384,28 @@ def refresh_card(root: str | Path) -> dict[str, Any]:
             seeds=[int(store.attrs(i)["seed"]) for i in store.episodes],
             frames_per_episode={"min": min(lengths.values()), "max": max(lengths.values())},
             done_reasons=_count(store.attrs(i).get("done_reason", "") for i in store.episodes),
+            sources=source_counts(store),
             label_stats=label_statistics(store),
         )
     _write_json_atomic(root / CARD, card)
     return card
+
+
+def source_counts(store: DemoStore) -> dict[str, dict[str, int]]:
+    """Episodes and frames per source: ``expert`` demonstrations, ``dagger/<iteration>`` rollouts, ...
+
+    An episode's ``source`` (and ``iteration``) attributes say who drove it; demonstrations made before
+    sources were recorded count as ``expert``.
+    """
+    out: dict[str, dict[str, int]] = {}
+    for index in store.episodes:
+        attrs = store.attrs(index)
+        source = str(attrs.get("source", "expert"))
+        key = f"{source}/{attrs['iteration']}" if "iteration" in attrs else source
+        row = out.setdefault(key, {"episodes": 0, "frames": 0})
+        row["episodes"] += 1
+        row["frames"] += int(attrs["frames"])
+    return dict(sorted(out.items()))
 
 
 def _count(values: Iterable[str]) -> dict[str, int]:
