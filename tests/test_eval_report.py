@@ -77,7 +77,7 @@ def test_report_writes_plots_and_table(multirun: Path, tmp_path: Path) -> None:
     table = out["markdown"].read_text()
     attention = next(r for r in out["rows"] if r["variant"] == "aux=full,fusion=attention")
     assert np.mean(attention["final_control_mse"]) == pytest.approx(0.05 + 0.01)
-    assert "aux=full,fusion=attention | 3 | 0.0600 ± " in table
+    assert "aux=full,fusion=attention | 3 | – | 0.0600 ± " in table  # no .hydra/config.yaml: no count
     assert "closed-loop driving_score" in table and "0.900" in table
 
 

@@ -67,6 +67,9 @@ def test_figure3_cpu_grid_runs_20_steps_and_reports(
     assert len(scored) == 6 and all(set(m) == {"none", "gt", "shuffle", "zero"} for m in scored.values())
     out = write_report(sweep, tmp_path / "report")
     assert len(out["rows"]) == 6
+    params = {r["variant"]: r["parameters"] for r in out["rows"]}  # rebuilt from each job's config
+    assert all(isinstance(n, int) and n > 0 for n in params.values())
+    assert len({params[f"aux=full,fusion={f}"] for f in GRID["fusion"].split(",")}) == 3
     contrasts = {r["contrast"] for r in out["paired"]}
     assert {"full − no-attention", "full − no-aux"} <= contrasts
     assert "## Interventions" in out["markdown"].read_text()

@@ -119,6 +119,30 @@ class Job:
     closed_loop: dict[str, float] = field(default_factory=dict)
     episodes: list[dict[str, Any]] = field(default_factory=list)  # closed-loop episode rows
     interventions: dict[str, float] = field(default_factory=dict)  # mode -> val control MSE
+    parameters: int | None = None  # trainable parameters of the job's network (its saved config)
+
+
+def parameter_count(job_dir: Path) -> int | None:
+    """Trainable parameters of the network a job trained, rebuilt from its ``.hydra/config.yaml``
+    (model + aux, so a speed head switched on by ``aux.speed`` counts); None without a readable config."""
+    from omegaconf import OmegaConf
+
+    file = job_dir / ".hydra" / "config.yaml"
+    if not file.is_file():
+        return None
+    from mtlfd.models import build_network, count_parameters
+    from mtlfd.training.losses import build_weights
+    from mtlfd.training.module import resolve_heads
+    from mtlfd.training.train import load_components
+
+    load_components()
+    cfg = OmegaConf.load(file)
+    try:
+        model = OmegaConf.to_container(cfg.model, resolve=True)
+        aux = OmegaConf.to_container(cfg.aux, resolve=True)
+        return count_parameters(build_network(resolve_heads(model, build_weights(aux))))["total"]
+    except (KeyError, ValueError, TypeError, AttributeError):
+        return None  # a config this version cannot build: the table shows "–"
 
 
 def read_overrides(job_dir: Path) -> list[str]:
@@ -243,6 +267,7 @@ def load_jobs(root: str | Path, columns: Mapping[str, str | None] | None = None)
         csvs = found[job_dir]
         variant, seed = split_variant(items, keep)
         job = Job(job_dir, variant, seed, read_curves(csvs[-1], columns))
+        job.parameters = parameter_count(job_dir)
         closed = job_dir / CLOSED_LOOP_FILE
         if closed.is_file():
             scored = json.loads(closed.read_text())
@@ -401,9 +426,9 @@ def _pooled_interval(members: Sequence[Job], key: str) -> tuple[float, float, fl
 
 
 def summary_rows(jobs: Sequence[Job]) -> list[dict[str, Any]]:
-    """Per variant: seeds, final / best / area-under-curve val control MSE, steps to the convergence
-    target, final primitive accuracies and macro-F1, closed-loop scores (per-seed lists; rates also
-    as ``closed_loop_interval`` over the pooled episodes)."""
+    """Per variant: seeds, parameters, final / best / area-under-curve val control MSE, steps to the
+    convergence target, final primitive accuracies and macro-F1, closed-loop scores (per-seed lists;
+    rates also as ``closed_loop_interval`` over the pooled episodes)."""
     conv = convergence(jobs)
     rows = []
     for variant, members in by_variant(jobs).items():
@@ -417,6 +442,7 @@ def summary_rows(jobs: Sequence[Job]) -> list[dict[str, Any]]:
             "variant": variant,
             "seeds": len(members),
             "seed_ids": [j.seed for j in members],
+            "parameters": next((j.parameters for j in members if j.parameters is not None), None),
             "final_control_mse": [float(v[-1]) for v in mse],
             "best_control_mse": [float(v.min()) for v in mse],
             "auc_control_mse": [p["auc_control_mse"] for p in per_job],
@@ -591,6 +617,7 @@ def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
     header = [
         "variant",
         "seeds",
+        "parameters",
         *metric_cols,
         "steps_to_target",
         *rate_cols,
@@ -598,7 +625,8 @@ def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
-        cells = [row["variant"], str(row["seeds"])]
+        params = row.get("parameters")
+        cells = [row["variant"], str(row["seeds"]), "–" if params is None else f"{params:,}"]
         cells += [_fmt(row[k]) for k in metric_cols] + [_fmt_steps(row["steps_to_target"])]
         cells += [_fmt(row[k], 3, rate=True) for k in rate_cols]
         for key in closed:
