@@ -82,7 +82,7 @@ def quantized_copy(export_dir: Path, out_dir: Path, windows: list[dict[str, np.n
 
 
 def measure(encoder: str, height: int, width: int, args: argparse.Namespace, work: Path) -> list[dict]:
-    """Median ms of a policy step for every runtime, and the max |controls - torch fp32|."""
+    """Median CPU and wall ms of a policy step for every runtime, and the max |controls - torch fp32|."""
     ckpt = write_checkpoint(work / f"{encoder}_{width}.ckpt", encoder, height, width)
     start = time.perf_counter()
     onnx_dir = export_checkpoint(ckpt, work / f"{encoder}_{width}_onnx", "onnx").parent
@@ -104,23 +104,26 @@ def measure(encoder: str, height: int, width: int, args: argparse.Namespace, wor
         "onnxruntime fp32": Policy.from_export(onnx_dir),
         "onnxruntime int8": Policy.from_export(int8_dir),
     }
-    times: dict[str, list[float]] = {name: [] for name in policies}
+    wall: dict[str, list[float]] = {name: [] for name in policies}
+    cpu: dict[str, list[float]] = {name: [] for name in policies}
     controls: dict[str, list[np.ndarray]] = {name: [] for name in policies}
     for i, obs in enumerate(steps):
         for name, policy in policies.items():  # interleaved: the same load for every runtime
-            t0 = time.perf_counter()
+            w0, c0 = time.perf_counter(), time.process_time()
             action = policy.act(obs)
             if i >= args.warmup:
-                times[name].append((time.perf_counter() - t0) * 1e3)
+                cpu[name].append((time.process_time() - c0) * 1e3)
+                wall[name].append((time.perf_counter() - w0) * 1e3)
                 controls[name].append(action)
-    eager = statistics.median(times["torch fp32"])
+    eager_cpu, eager_wall = statistics.median(cpu["torch fp32"]), statistics.median(wall["torch fp32"])
     rows = []
     for name in policies:
-        median = statistics.median(times[name])
+        cpu_ms, wall_ms = statistics.median(cpu[name]), statistics.median(wall[name])
         diff = float(np.abs(np.stack(controls[name]) - np.stack(controls["torch fp32"])).max())
         rows.append(
-            {"encoder": encoder, "size": f"{width}x{height}", "runtime": name, "step_ms": median,
-             "vs_eager": median / eager, "max_control_diff": diff, "export_s": export_s}
+            {"encoder": encoder, "size": f"{width}x{height}", "runtime": name, "cpu_ms": cpu_ms,
+             "wall_ms": wall_ms, "vs_eager_cpu": cpu_ms / eager_cpu, "vs_eager_wall": wall_ms / eager_wall,
+             "max_control_diff": diff, "export_s": export_s}
         )  # fmt: skip
         print(json.dumps(rows[-1]))
     return rows
@@ -155,16 +158,19 @@ def main() -> None:
     (RESULTS / "export_runtime_cpu.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     lines = [
         f"Policy step (`Policy.act`, batch 1, 6 frames, attention fusion), {meta['device']}, "
-        f"{args.threads} thread(s), median of {args.repeats} interleaved steps (ms); torch "
-        f"{meta['torch']}, onnxruntime {meta['onnxruntime']}.",
+        f"{args.threads} thread(s), median of {args.repeats} interleaved steps; torch "
+        f"{meta['torch']}, onnxruntime {meta['onnxruntime']}. CPU = process CPU time (robust to the "
+        "other jobs on a shared machine), wall = elapsed; x eager = the ratio to torch fp32.",
         "",
-        "| encoder | camera | runtime | step ms | x torch fp32 | max control diff |",
-        "|---|---|---|---|---|---|",
+        "| encoder | camera | runtime | CPU ms | x eager CPU | wall ms | x eager wall | max control diff |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        cells = (r["cpu_ms"], r["vs_eager_cpu"], r["wall_ms"], r["vs_eager_wall"])
         lines.append(
-            f"| {r['encoder']} | {r['size']} | {r['runtime']} | {r['step_ms']:.2f} | {r['vs_eager']:.2f} | "
-            f"{r['max_control_diff']:.1e} |"
+            f"| {r['encoder']} | {r['size']} | {r['runtime']} | "
+            + " | ".join(f"{v:.2f}" for v in cells)
+            + f" | {r['max_control_diff']:.1e} |"
         )
     (RESULTS / "export_runtime_cpu.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -23,6 +23,7 @@ work on exported policies too.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import warnings
@@ -81,15 +82,19 @@ class DeployableNet(nn.Module):
 
     def __init__(self, net: MTLfDNet, outputs: Sequence[str]) -> None:
         super().__init__()
-        self.net = net
+        # a copy whose normalisation also does the [0, 1] scaling: (x / 255 - mean) / std equals
+        # (x - 255 mean) / (255 std), one pass fewer over the (T, H, W, 3) window per step (measured:
+        # the preprocessing is ~a quarter of small_cnn's onnxruntime step at 320x180)
+        self.net = copy.deepcopy(net)
+        self.net.mean.mul_(255.0)
+        self.net.std.mul_(255.0)
         self.output_names = tuple(outputs)
 
     def forward(
         self, frames: torch.Tensor, speed: torch.Tensor, command: torch.Tensor
     ) -> tuple[torch.Tensor, ...]:
         """uint8 (B, T, H, W, 3) frames, (B,) m/s, (B,) int64 -> the outputs of :attr:`output_names`."""
-        x = frames.permute(0, 1, 4, 2, 3).float() / 255.0
-        out = self.net(x, speed, command)
+        out = self.net(frames.permute(0, 1, 4, 2, 3).float(), speed, command)
         flat = {flat_name(k): v for k, v in out.items() if k != "attention"}
         flat.update({f"attention.{k}": v for k, v in out["attention"].items()})
         return tuple(flat[name] for name in self.output_names)
