@@ -124,7 +124,7 @@ def test_speed_head_is_switched_by_its_loss_weight(tmp_path) -> None:
     module = trainer.lightning_module
     assert module.net.speed_head is not None and module.hparams["model"]["heads"]["speed"]["type"] == "mlp"
     metrics = trainer.callback_metrics
-    for key in ("val/speed_mae", "val/presence_accuracy", "val/primitive_f1", "val/primitive_chance_exact"):
+    for key in ("val/speed_mae", "val/presence_accuracy", "val/presence_chance_accuracy", "val/primitive_f1"):
         assert math.isfinite(float(metrics[key])), key
     path = tmp_path / "speed.ckpt"
     trainer.save_checkpoint(path)
@@ -159,3 +159,13 @@ def test_primitive_f1_and_chance_on_known_values() -> None:
     assert m["primitive_chance_exact"] == pytest.approx(0.75)  # the vector "do_nothing only"
     assert m["primitive_chance_label_accuracy"] == pytest.approx((0.75 + 7) / 8)
     assert m["primitive_label_accuracy"] == pytest.approx((0.75 + 7) / 8)
+    assert "presence_accuracy" not in m  # no presence head in these outputs
+    batch["affordance_mask"][:] = False
+    batch["affordance_mask"][:3, 0] = True  # lead present on 3 of 4 windows, nothing else ever
+    presence = torch.full((4, 13), -5.0)  # "absent" everywhere: wrong on the 3 leads
+    metrics.reset()
+    metrics.update({**outputs, "presence_logits": presence}, batch)
+    m = metrics.compute()
+    assert m["presence_accuracy_lead_distance"] == pytest.approx(0.25)
+    assert m["presence_accuracy"] == pytest.approx((0.25 + 12) / 13)
+    assert m["presence_chance_accuracy"] == pytest.approx((0.75 + 12) / 13)

@@ -53,6 +53,7 @@ class Figure3Metrics(nn.Module):
         self.control = ColumnMean(len(names.CONTROLS))
         self.affordance = ColumnMean(len(names.AFFORDANCES))
         self.presence = ColumnMean(len(names.AFFORDANCES))
+        self.mask_rate = ColumnMean(len(names.AFFORDANCES))  # how often each affordance's object is there
         self.primitive = ColumnMean(n_prim + 1)  # last column: exact match
         self.primitive_rates = ColumnMean(3 * n_prim)  # per sample: true positives, predicted, positives
         self.label_vectors = ColumnMean(2**n_prim)  # frequency of each label vector (as 8-bit codes)
@@ -82,6 +83,7 @@ class Figure3Metrics(nn.Module):
         if "presence_logits" in outputs:
             hit = ((outputs["presence_logits"] > 0) == batch["affordance_mask"].bool()).float()
             self.presence.update(hit.sum(0), n.expand(hit.shape[1]))
+            self.mask_rate.update(mask.sum(0), n.expand(mask.shape[1]))
         if "speed" in outputs:
             err = (outputs["speed"].float() * names.SPEED_CAP_MS - batch["speed"].float()).abs()
             self.speed.update(err.sum().view(1), n.view(1))
@@ -92,7 +94,8 @@ class Figure3Metrics(nn.Module):
         ``primitive_label_accuracy`` (mean per label), ``primitive_f1`` (macro over labels; a label
         never predicted nor present scores 1), ``primitive_chance_exact``,
         ``primitive_chance_label_accuracy``; with those heads also ``presence_accuracy``,
-        ``presence_accuracy_<a>`` and ``speed_mae`` (m/s)."""
+        ``presence_accuracy_<a>``, ``presence_chance_accuracy`` (always guessing each affordance's more
+        common state) and ``speed_mae`` (m/s)."""
         control, aff, prim = self.control.compute(), self.affordance.compute(), self.primitive.compute()
         out = {"control_mse": control.mean(), "affordance_mae": aff.nanmean(), "primitive_accuracy": prim[-1]}
         out.update({f"control_mse_{c}": control[i] for i, c in enumerate(names.CONTROLS)})
@@ -109,6 +112,8 @@ class Figure3Metrics(nn.Module):
         if self.presence.count.sum() > 0:
             presence = self.presence.compute()
             out["presence_accuracy"] = presence.mean()
+            rate = self.mask_rate.compute()
+            out["presence_chance_accuracy"] = torch.maximum(rate, 1 - rate).mean()
             out.update({f"presence_accuracy_{a}": presence[i] for i, a in enumerate(names.AFFORDANCES)})
         if self.speed.count.sum() > 0:
             out["speed_mae"] = self.speed.compute().reshape(-1)[0]
@@ -120,6 +125,7 @@ class Figure3Metrics(nn.Module):
             self.control,
             self.affordance,
             self.presence,
+            self.mask_rate,
             self.primitive,
             self.primitive_rates,
             self.label_vectors,
