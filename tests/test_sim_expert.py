@@ -15,6 +15,7 @@ from mtlfd.sim.dynamics import EgoState
 from mtlfd.sim.expert import KEEP
 from mtlfd.sim.noise import DartNoise, NoiseParams
 from mtlfd.sim.rollout import demonstrate
+from mtlfd.sim.state import RED
 from mtlfd.sim.town import build_grid_town
 from mtlfd.sim.world import World
 
@@ -113,5 +114,48 @@ def test_expert_reaches_its_goal_at_default_density():
 
 
 def test_an_expert_version_other_than_the_current_one_is_refused():
-    with pytest.raises(ValueError, match=r"expert.version is 1, but this rule_based expert is version 2"):
+    with pytest.raises(ValueError, match=r"expert.version is 1, but this rule_based expert is version 3"):
         EXPERTS.build({"type": "rule_based", "version": 1})
+
+
+def _behind_a_queue_at_a_red_light() -> tuple[World, float]:
+    """The ego 45 m before a red light (fixed-time signals) behind two cars standing at the line."""
+    cfg = SimConfig.from_mapping(
+        {"render": False, "n_vehicles": 3, "n_pedestrians": 0, "lights": {"actuated": False}}
+    )
+    for seed in range(50):
+        world = World(cfg, seed=seed)
+        town, lane = world.town, int(world.route.lanes[0])
+        if town.junctions[town.junction[lane]].signalled and world.route.lanes.size > 1:
+            break
+    signals, junction, movement = world.signals, town.junction[lane], int(world.route.lanes[1])
+    for clock in np.arange(0.0, 2 * signals.p.period, 0.5):  # a moment with >= 12 s of red ahead
+        signals.clock[junction] = clock
+        red_now = signals.states()[0][movement] == RED
+        signals.clock[junction] = (clock + 12.0) % (2 * signals.p.period)
+        if red_now and signals.states()[0][movement] == RED:
+            signals.clock[junction] = clock
+            break
+    length = float(town.length[lane])
+    ln = town.lanes[lane]
+    x, y = ln.position(length - 45.0, 0.0)
+    world.ego = EgoState(float(x), float(y), float(ln.heading_at(length - 45.0)), 4.0)
+    t = world.traffic
+    t.lane[1:], t.s[1:], t.v[1:], t.stop_timer[1:] = lane, [length - 5.5, length - 13.0, 5.0], 0.0, 0.0
+    t.lane[3] = int(town.road_lane_ids[town.road_lane_ids != lane][0])  # the third parked elsewhere
+    t.next_lane[1:3] = movement  # the queue goes the ego's way, on the same red
+    world.route_index = 0
+    world.refresh()
+    return world, length
+
+
+def test_a_stopped_queue_at_a_red_light_is_not_overtaken():
+    world, length = _behind_a_queue_at_a_red_light()
+    expert = EXPERTS.build({"type": "rule_based"})
+    for _ in range(6 * 10):
+        controls = expert(world)
+        for _ in range(2):
+            assert not world.step(controls, 1 / 12).collision
+        assert expert.manoeuvre == KEEP and world.lateral > -1.0
+    assert world.lights[world.route.lanes[1]] == RED and world.ego.speed < 0.2  # it waits in the queue
+    assert length - 13.0 - 10.0 < world.lane_s < length - 13.0 - 4.0

@@ -29,7 +29,7 @@ def _run(town, tr: Traffic, seconds: float, lights=None):
 
 
 def test_follower_stops_behind_a_stopped_leader(town):
-    tr = _traffic(town, 2, sudden_stop_rate=0.0)
+    tr = _traffic(town, 2, sudden_stop_rate=(0.0, 0.0))
     lane = int(town.road_lane_ids[0])
     tr.lane[:] = lane
     tr.s[:] = [5.0, 40.0, 10.0]
@@ -43,7 +43,7 @@ def test_follower_stops_behind_a_stopped_leader(town):
 
 
 def test_vehicles_stop_at_a_red_light(town):
-    tr = _traffic(town, 1, sudden_stop_rate=0.0)
+    tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
     lane = next(int(r) for r in town.road_lane_ids if town.junctions[town.junction[r]].signalled)
     tr.lane[:], tr.s[:], tr.v[:] = lane, [town.length[lane] - 60.0, town.length[lane] - 40.0], 10.0
     tr.next_lane = tr._choose_next(tr.lane)
@@ -54,7 +54,7 @@ def test_vehicles_stop_at_a_red_light(town):
 
 
 def test_sudden_stops_halt_npcs_for_a_while(town):
-    tr = _traffic(town, 20, sudden_stop_rate=0.5, sudden_stop_s=(3.0, 4.0))
+    tr = _traffic(town, 20, sudden_stop_rate=(0.5, 0.5), sudden_stop_s=(3.0, 4.0))
     _run(town, tr, 3.0)
     assert (tr.stop_timer[1:] > 0).sum() >= 3
 
@@ -122,7 +122,7 @@ def test_pedestrians_wait_at_the_kerb_for_close_moving_vehicles(town):
 
 def test_a_car_follows_a_slow_turner_still_in_the_mouth_of_another_connector(town):
     """Connectors of one lane diverge from a shared start: the straight-on car must not rear-end a turner."""
-    tr = _traffic(town, 1, sudden_stop_rate=0.0)
+    tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
     lane = int(town.road_lane_ids[0])
     turn, straight = town.successors[lane][0], town.successors[lane][-1]
     assert turn != straight
@@ -133,3 +133,21 @@ def test_a_car_follows_a_slow_turner_still_in_the_mouth_of_another_connector(tow
     tr.s[0] = 12.0  # clear of the mouth: no longer in the way
     tr.update_leaders(np.full(2, FAR_M))
     assert tr.leader[1] != 0
+
+
+def test_each_npc_draws_its_own_stop_rate_and_duration_and_a_few_break_down_mid_block():
+    town = build_grid_town(seed=0, nx=3, ny=3, block_length=140.0, remove_fraction=0.0)
+    ranges = dict(sudden_stop_rate=(0.01, 0.02), sudden_stop_s=(3.0, 5.0))
+    tr = _traffic(town, 60, **ranges, broken_down=(2, 2), broken_down_s=(50.0, 60.0))
+    for values, (lo, hi) in (
+        (tr.stop_rate[1:], ranges["sudden_stop_rate"]),
+        (tr.stop_s[1:], ranges["sudden_stop_s"]),
+    ):
+        assert ((values >= lo) & (values <= hi)).all() and values.std() > 0.1 * (hi - lo)
+    broken = tr.broken
+    assert len(broken) == 2 and (tr.v[broken] == 0).all() and (tr.stop_timer[broken] >= 50.0).all()
+    assert (tr.s[broken] >= 30.0).all() and (town.length[tr.lane[broken]] - tr.s[broken] >= 45.0).all()
+    _run(town, tr, 20.0)
+    assert (tr.v[broken] == 0).all()  # still standing 20 s later
+    with pytest.raises(ValueError, match=r"traffic.sudden_stop_rate must be a \[lo, hi\] range"):
+        TrafficParams(sudden_stop_rate=(0.5, 0.1)).validate()

@@ -38,8 +38,10 @@ traffic:
   headway_s: 1.0      # s, urban car following
   min_gap_m: 2.0
   speed_factor: [0.9, 1.0]     # desired speed / limit, per NPC
-  sudden_stop_rate: 0.005      # per second per NPC: brake to a halt ("temporal noise", paper 4.1)
-  sudden_stop_s: [2.0, 6.0]    # seconds stopped, uniform
+  sudden_stop_rate: [0.002, 0.01]  # 1/s, each NPC draws its own rate: brake to a halt ("temporal noise", paper 4.1)
+  sudden_stop_s: [2.0, 8.0]    # s, each NPC draws how long it then stands
+  broken_down: [1, 3]          # vehicles per episode standing mid-block from the start (<= 1 per 30 NPCs; the first on the ego's route)
+  broken_down_s: [30.0, 60.0]  # s they stand before driving on
   deadlock_s: 8.0              # a waiting head then ignores right of way (never conflicts)
 pedestrians:
   speed: [0.8, 1.8]            # m/s max walking speed, uniform per person
@@ -55,7 +57,7 @@ noise:                         # DART-style noise on the executed controls (pape
   steer_share: 0.5
 expert:
   type: rule_based
-  version: 2           # mtlfd.sim.expert.EXPERT_VERSION: recorded on the dataset card
+  version: 3           # mtlfd.sim.expert.EXPERT_VERSION: recorded on the dataset card
   overtake: true
 sensors:
   rgb:

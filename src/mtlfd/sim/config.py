@@ -115,6 +115,7 @@ class SimConfig:
                 f"sim_hz ({self.sim_hz}) must be a whole multiple of record_hz ({self.record_hz})"
             )
         self.lights.validate()
+        self.traffic.validate()
         if self.max_time_s <= 0 or self.stuck_s <= 0:
             raise ValueError("max_time_s and stuck_s must be positive")
         if self.town.get("type") not in TOWNS:

@@ -10,10 +10,12 @@
   admitted to (red lights and right of way come from the traffic's junction rules), a pedestrian
   whose position now or 1.5 s ahead lies within ``1.0 + WIDTH/2`` m of the path. The acceleration maps
   to throttle (``a / A_MAX``) or brake (``-a / B_MAX``).
-* **Opportunistic overtaking** (like the paper's demonstrator): when the vehicle ahead on a road lane
-  is within 25 m and stopped or crawling for a reason other than a queue or a junction, and the
-  opposite lane is free of vehicles (and of anything about to enter it) for 90 m with enough road left
-  before the junction, the expert pulls into the opposite lane, passes, and returns 8 m past it.
+* **Opportunistic overtaking** (like the paper's demonstrator): behind a stopped or much slower
+  vehicle (below 30 % of the limit), or a queue of up to three behind one, that no stop line, light or
+  pedestrian holds and that is not near the junction, at whatever speed the ego has, it pulls into
+  the opposite lane when the oncoming gap exceeds the pass distance plus what the oncoming car
+  drives in the pass time (a time-gap test at the closing speed), with room to return before the
+  junction; it passes at the speed the gap allows and returns 8 m past the queue's head.
 """
 
 from __future__ import annotations
@@ -33,10 +35,21 @@ KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
 
 #: Bumped whenever the expert drives differently for the same seed; ``expert.version`` in the sim
 #: config (and so the dataset card) names it, and a config naming another version is refused.
-EXPERT_VERSION = 2
+EXPERT_VERSION = 3
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
 QUEUE_GAP_M = 20.0
+#: Overtaking: at most this many vehicles are passed at once; a vehicle slower than this share of
+#: the limit counts as much slower; the decision is taken within ``max(OVERTAKE_LOOK_M, 2 s * v)``
+#: of it; the ego returns ``RETURN_M`` past the last one; the oncoming gap must exceed the pass
+#: distance plus what the oncoming car drives in the pass time (+ ``LANE_CHANGE_S``) by ``SAFETY_M``.
+MAX_QUEUE, SLOW_FRACTION, OVERTAKE_LOOK_M, RETURN_M = 3, 0.3, 25.0, 8.0
+LANE_CHANGE_S, SAFETY_M = 2.0, 15.0
+#: Once in the opposite lane, an oncoming car closer than this (bumper gap, m) ends the pass.
+ABORT_M = 12.0
+#: Bumper gap (m) the swing out needs: closer behind a stopped car the bicycle cannot clear its
+#: corner (a 35 deg lock turns on a ~7.5 m radius) and would run into it.
+SWING_M = 8.0
 
 
 class RuleBasedExpert:
@@ -79,6 +92,7 @@ class RuleBasedExpert:
         self.state = KEEP
         self.passing: int = -1  # traffic row being overtaken
         self.overtakes = 0
+        self.holding_back = False  # behind a passable queue, waiting for a gap in oncoming traffic
 
     @property
     def manoeuvre(self) -> int:
@@ -88,7 +102,8 @@ class RuleBasedExpert:
     def __call__(self, world: World) -> np.ndarray:
         """Clean controls (3,) float32 for the world's current state."""
         self._update_overtake(world)
-        offset = -world.town.lane_width if self.state == OUT else 0.0
+        wait = self.state == BACK and world.in_opposite_lane and not self._merge_clear(world)
+        offset = -world.town.lane_width if self.state == OUT or wait else 0.0
         steer = self._steer(world, offset)
         accel = self._accel(world)
         if accel >= 0.0:
@@ -147,8 +162,16 @@ class RuleBasedExpert:
         t = world.traffic
         if self.state == KEEP:
             gap, lead_v = float(t.gap[0]), float(t.lead_v[0])
+            if self.holding_back and t.leader[0] >= 1:
+                gap -= SWING_M + 1.0 - self.min_gap_m  # wait where it can still swing out
+        elif self.state == OUT:
+            # Passing: the oncoming car counts as a standing obstacle. The time-gap test left room
+            # for its approach; braking hard for it would only keep the ego longer in its way.
+            gap, lead_v = self._oncoming(world)[0], 0.0
         else:
-            gap, lead_v = self._oncoming(world)
+            gap, lead_v = self._own_lane_gap(world)  # returning: its own lane's traffic and line
+            if world.in_opposite_lane:
+                gap = min(gap, self._oncoming(world)[0])  # ... and what it still faces there
         ped_gap = self._pedestrian_gap(world)
         if ped_gap < gap:
             gap, lead_v = ped_gap, 0.0
@@ -181,17 +204,22 @@ class RuleBasedExpert:
         if not self.allow_overtake:
             return
         t, town = world.traffic, world.town
+        self.holding_back = False
         if self.state == KEEP:
             if self._should_overtake(world):
-                self.state, self.passing = OUT, int(t.leader[0])
+                self.state, self.passing = OUT, self._queue_head(world)[0]
                 self.overtakes += 1
         elif self.state == OUT:
-            passed = self._passed(world)
+            k = self.passing
+            drove_on = t.v[k] >= SLOW_FRACTION * town.speed_limit[world.lane] and t.stop_timer[k] <= 0
+            passed = self._passed(world) or drove_on  # it drove on: back in behind it
             lane_left = town.length[world.lane] - world.lane_s
             if passed or lane_left < 20.0 or town.is_connector[world.lane]:
                 self.state = BACK
-            elif not world.in_opposite_lane and self._oncoming(world)[0] < 40.0:
-                self.state = BACK  # abort before committing
+            elif self._oncoming(world)[0] < (ABORT_M if world.in_opposite_lane else 40.0):
+                # Abort before committing; once out, only when an oncoming car stands close ahead
+                # (it would wait for the ego, and the ego for it) or closes in.
+                self.state = BACK
         elif abs(world.lateral) < 0.4:
             self.state, self.passing = KEEP, -1
 
@@ -200,21 +228,91 @@ class RuleBasedExpert:
         k = self.passing
         if k < 0 or t.lane[k] != world.lane:
             return True
-        return world.lane_s > t.s[k] + 0.5 * t.length[k] + LENGTH_M + 8.0
+        return world.lane_s > t.s[k] + 0.5 * t.length[k] + LENGTH_M + RETURN_M
+
+    def _queue_head(self, world: World) -> tuple[int, int]:
+        """(row, count) of the first vehicle of the queue the ego is behind on its lane (-1 if none).
+
+        The queue is the chain of vehicles on the ego's lane each closer than ``QUEUE_GAP_M`` behind
+        the next; its head is the first one with a longer gap ahead of it (or held by an obstacle).
+        """
+        t = world.traffic
+        head, count = int(t.leader[0]), 1
+        if head < 1 or t.lane[head] != world.lane:
+            return -1, 0
+        while True:
+            nxt = int(t.leader[head])
+            if nxt < 1 or t.lane[nxt] != world.lane or t.gap[head] >= QUEUE_GAP_M or count > MAX_QUEUE:
+                return head, count
+            head, count = nxt, count + 1
+
+    def _pass_distance(self, world: World) -> float | None:
+        """Metres to drive to pass the queue ahead, or None when it is not one to pass.
+
+        Passable: up to ``MAX_QUEUE`` vehicles on the ego's road lane with a stopped or much slower
+        head that no stop line, light or pedestrian holds, far enough from the junction that the ego
+        can return ``RETURN_M`` past the head with 20 m of road to spare.
+        """
+        t, town = world.traffic, world.town
+        lane = world.lane
+        if town.is_connector[lane] or town.opposite[lane] < 0:
+            return None
+        head, count = self._queue_head(world)
+        if head < 1 or count > MAX_QUEUE or t.gap[0] > max(OVERTAKE_LOOK_M, 2.0 * world.ego.speed):
+            return None
+        slow = t.stop_timer[head] > 0 or t.v[head] < SLOW_FRACTION * town.speed_limit[lane]
+        # Held: something close ahead of the head (a stop line, a light, a pedestrian, a car on the
+        # next lane) or the head stands near the junction -- then it is a queue to wait in.
+        held = t.gap[head] < QUEUE_GAP_M or town.length[lane] - t.s[head] < 45.0
+        pass_m = float(t.s[head] + 0.5 * t.length[head] - world.lane_s + 1.5 * LENGTH_M + RETURN_M)
+        if not slow or held or town.length[lane] - world.lane_s < pass_m + 20.0:
+            return None
+        return pass_m
 
     def _should_overtake(self, world: World) -> bool:
+        """A passable queue ahead (:meth:`_pass_distance`), room to swing out, and an oncoming gap that
+        exceeds the pass distance plus what the oncoming car drives meanwhile (a time-gap test)."""
+        pass_m = self._pass_distance(world)
+        self.holding_back = pass_m is not None
+        if pass_m is None or world.traffic.gap[0] < SWING_M:
+            return False
+        gap, closing = self._oncoming(world)
+        return gap > pass_m + max(-closing, 0.0) * self._pass_time(world, pass_m) + SAFETY_M
+
+    def _pass_time(self, world: World, pass_m: float) -> float:
+        """Seconds to drive ``pass_m`` metres from the current speed (accelerating at ``a_max`` towards
+        the target speed), plus ``LANE_CHANGE_S`` to swing out."""
+        v, v0, a = world.ego.speed, max(self.target_speed(world), 1.0), self.a_max
+        t_acc = max(v0 - v, 0.0) / a
+        d_acc = (v + v0) / 2.0 * t_acc
+        if d_acc >= pass_m:
+            return (math.sqrt(v * v + 2.0 * a * pass_m) - v) / a + LANE_CHANGE_S
+        return t_acc + (pass_m - d_acc) / v0 + LANE_CHANGE_S
+
+    def _merge_clear(self, world: World) -> bool:
+        """True when no vehicle in the ego's own lane is beside it or closing from less than 1.5 s behind."""
+        t = world.traffic
+        rows = np.flatnonzero(t.lane == world.lane)
+        rows = rows[rows > 0]
+        rel = t.s[rows] - world.lane_s  # + ahead
+        reach = 0.5 * (t.length[rows] + LENGTH_M) + 2.0
+        return not ((rel < reach) & (rel > -reach - 1.5 * t.v[rows])).any()
+
+    def _own_lane_gap(self, world: World) -> tuple[float, float]:
+        """(bumper gap m, its speed m/s) to the vehicle or stop line ahead in the ego's own lane."""
         t, town = world.traffic, world.town
-        lane, k = world.lane, int(t.leader[0])
-        if k < 1 or town.is_connector[lane] or town.opposite[lane] < 0 or t.lane[k] != lane:
-            return False
-        if t.gap[0] > 25.0 or world.ego.speed > 6.0:
-            return False
-        slow = t.stop_timer[k] > 0 or t.v[k] < 0.3 * town.speed_limit[lane]
-        # Queued: something (vehicle, stop line, pedestrian) is close ahead of it -- ``leader`` alone
-        # names the next vehicle at any distance -- or it stands near the junction.
-        queued = t.gap[k] < QUEUE_GAP_M or (town.length[lane] - t.s[k]) < 45.0
-        room = town.length[lane] - world.lane_s > t.gap[0] + t.length[k] + LENGTH_M + 35.0
-        return bool(slow and not queued and room and self._oncoming(world)[0] > 90.0)
+        if not world.in_opposite_lane:
+            return float(t.gap[0]), float(t.lead_v[0])
+        # From the opposite lane the ego asks for no admission: its line stands.
+        gap, speed = float(town.length[world.lane] - world.lane_s - 1.0 - 0.5 * LENGTH_M), 0.0
+        rows = np.flatnonzero((t.lane == world.lane) & (t.s > world.lane_s))
+        rows = rows[rows > 0]
+        if len(rows):
+            k = rows[np.argmin(t.s[rows])]
+            ahead = float(t.s[k] - 0.5 * (t.length[k] + LENGTH_M) - world.lane_s)
+            if ahead < gap:
+                gap, speed = ahead, float(t.v[k])
+        return gap, speed
 
     def _oncoming(self, world: World) -> tuple[float, float]:
         """(metres, -its speed) of the nearest vehicle ahead in the opposite lane (closing = negative)."""

@@ -34,6 +34,11 @@ from mtlfd.sim.town import Town
 #: A gap this large (metres) means "nothing ahead".
 FAR_M = 1.0e3
 
+#: Metres into a connector within which it still overlaps the other connectors of its lane: a right
+#: (left) turn's centreline is ~1.9 m, a car width, from the straight one only after ~6 (7) m. A car
+#: standing with its rear 4.5 m in was not followed, and the ego ran into it.
+MOUTH_M = 8.0
+
 #: Car colours (RGB) NPCs are painted with.
 PALETTE = np.array(
     [[200, 30, 30], [30, 60, 200], [230, 230, 230], [40, 40, 40], [120, 120, 130], [220, 180, 30],
@@ -50,8 +55,12 @@ class TrafficParams:
         a_max: m/s^2 maximum acceleration; b_comf: m/s^2 comfortable braking; b_hard: m/s^2 emergency.
         headway_s: desired time gap; min_gap_m: standstill gap (bumper to bumper).
         speed_factor: (lo, hi) of each NPC's desired speed as a fraction of the limit.
-        sudden_stop_rate: per-second probability that a moving NPC brakes to a halt ("temporal noise").
-        sudden_stop_s: (lo, hi) seconds it then stays stopped, drawn uniformly.
+        sudden_stop_rate: (lo, hi) per-second probability that a moving NPC brakes to a halt
+            ("temporal noise", paper 4.1); each NPC draws its own rate uniformly from the range.
+        sudden_stop_s: (lo, hi) seconds an NPC then stays stopped; each NPC draws its own duration.
+        broken_down: (lo, hi) vehicles per episode, drawn uniformly (at most one per 30 NPCs), that
+            stand broken down mid-block from the start; the first stands on the ego's route ahead.
+        broken_down_s: (lo, hi) seconds a broken-down vehicle stands before it drives on.
         deadlock_s: seconds a waiting head yields to priority before it ignores it.
     """
 
@@ -61,9 +70,22 @@ class TrafficParams:
     headway_s: float = 1.0
     min_gap_m: float = 2.0
     speed_factor: tuple[float, float] = (0.9, 1.0)
-    sudden_stop_rate: float = 0.005
-    sudden_stop_s: tuple[float, float] = (2.0, 6.0)
+    sudden_stop_rate: tuple[float, float] = (0.002, 0.01)
+    sudden_stop_s: tuple[float, float] = (2.0, 8.0)
+    broken_down: tuple[int, int] = (1, 3)
+    broken_down_s: tuple[float, float] = (30.0, 60.0)
     deadlock_s: float = 8.0
+
+    def validate(self) -> None:
+        """Raises ValueError naming the first range that is not ``0 <= lo <= hi`` (rates at most 1/s)."""
+        for name in ("speed_factor", "sudden_stop_rate", "sudden_stop_s", "broken_down", "broken_down_s"):
+            value = getattr(self, name)
+            ok = isinstance(value, tuple) and len(value) == 2 and 0 <= value[0] <= value[1]
+            if not ok or (name == "sudden_stop_rate" and value[1] > 1.0):
+                allowed = "per-second rates in [0, 1]" if name == "sudden_stop_rate" else "values >= 0"
+                raise ValueError(
+                    f"traffic.{name} must be a [lo, hi] range with lo <= hi of {allowed}, got {value}"
+                )
 
 
 class Traffic:
@@ -75,6 +97,7 @@ class Traffic:
         params: IDM / junction parameters.
         rng: the episode's random generator (spawn, models, turns, sudden stops).
         ego_lane, ego_s: where the ego starts (NPCs are not spawned within 25 m of it).
+        route_lanes: the ego's route; the first broken-down vehicle stands on it, ahead of the ego.
 
     Raises:
         ValueError: if the town has no room for ``n_npcs`` vehicles.
@@ -88,6 +111,7 @@ class Traffic:
         rng: np.random.Generator,
         ego_lane: int,
         ego_s: float,
+        route_lanes: np.ndarray | None = None,
     ) -> None:
         self.town, self.p, self.rng = town, params, rng
         m = n_npcs + 1
@@ -99,6 +123,8 @@ class Traffic:
         self.height = rng.uniform(1.4, 1.9, m)
         self.color = PALETTE[rng.integers(0, len(PALETTE), m)]
         self.speed_factor = rng.uniform(*params.speed_factor, m)
+        self.stop_rate = rng.uniform(*params.sudden_stop_rate, m)  # per NPC, 1/s
+        self.stop_s = rng.uniform(*params.sudden_stop_s, m)  # per NPC, s
         self.admitted = np.zeros(m, bool)
         self.wait = np.zeros(m)
         self.stopped_for = np.zeros(m)  # seconds continuously below 0.1 m/s (stats, stuck detection)
@@ -111,6 +137,7 @@ class Traffic:
         self._succ, self._n_succ = _successor_table(town)
         self.lane[0], self.s[0] = ego_lane, ego_s
         self._spawn(n_npcs)
+        self.broken = self._break_down(route_lanes)
         self.next_lane = self._choose_next(self.lane)
         self.ego_on_route = True  # False while the ego drives in the opposite lane (it asks for no admission)
 
@@ -142,6 +169,38 @@ class Traffic:
             self.lane[k], self.s[k] = lane, s
             self.v[k] = self.speed_factor[k] * town.speed_limit[lane] * self.rng.uniform(0.5, 1.0)
             k += 1
+
+    def _break_down(self, route_lanes: np.ndarray | None) -> np.ndarray:
+        """Stops a few NPCs mid-block for ``broken_down_s``; returns their rows.
+
+        Candidates stand on a road lane at least 30 m from its start and 45 m from its end (mid-block,
+        not in a junction queue). The first is the one nearest ahead of the ego along its route, at
+        least 40 m ahead, so that most episodes meet one; the others are drawn at random.
+        """
+        town, p = self.town, self.p
+        count = min(int(self.rng.integers(p.broken_down[0], p.broken_down[1] + 1)), self.n // 30)
+        rows = np.arange(1, self.n + 1)
+        lane, s = self.lane[rows], self.s[rows]
+        mid = rows[(s >= 30.0) & (town.length[lane] - s >= 45.0) & ~town.is_connector[lane]]
+        chosen: list[int] = []
+        if count and route_lanes is not None and len(mid):
+            offset = np.concatenate([[0.0], np.cumsum(town.length[route_lanes[:-1]])]) - self.s[0]
+            first = {int(ln): i for i, ln in reversed(list(enumerate(route_lanes)))}
+            ahead = np.array(
+                [
+                    offset[first[int(self.lane[r])]] + self.s[r] if int(self.lane[r]) in first else np.inf
+                    for r in mid
+                ]
+            )
+            ahead[ahead < 40.0] = np.inf
+            if np.isfinite(ahead).any():
+                chosen.append(int(mid[np.argmin(ahead)]))
+        rest = [r for r in mid if r not in chosen]
+        chosen += [int(r) for r in self.rng.permutation(rest)[: max(count - len(chosen), 0)]]
+        chosen = np.array(chosen[:count], np.int64)
+        self.v[chosen] = 0.0
+        self.stop_timer[chosen] = self.rng.uniform(*p.broken_down_s, len(chosen))
+        return chosen
 
     def _choose_next(self, lanes: np.ndarray) -> np.ndarray:
         """A uniformly random successor of each lane (connectors have exactly one)."""
@@ -216,7 +275,7 @@ class Traffic:
             other = first_id[self._succ[self.lane, k]]
             valid = on_road & (other >= 0) & (self._succ[self.lane, k] != self.next_lane)
             o = np.maximum(other, 0)
-            valid &= s[o] < self.length[o] + 2.0  # its rear is still in the shared mouth
+            valid &= s[o] - 0.5 * self.length[o] < MOUTH_M  # its rear is still in the shared mouth
             g = to_end + s[o] - 0.5 * (self.length + self.length[o])
             closer = valid & (g < gap)
             gap, leader = np.where(closer, g, gap), np.where(closer, other, leader)
@@ -318,11 +377,11 @@ class Traffic:
         self.update_leaders(stop_gap)
         self.admit(*lights, dt)
         self.update_leaders(stop_gap)
-        p, npc = self.p, slice(0 if drive_ego else 1, None)
+        npc = slice(0 if drive_ego else 1, None)
         moving = self.v > 0.5
-        start = moving & (self.stop_timer <= 0) & (self.rng.random(len(self.v)) < p.sudden_stop_rate * dt)
+        start = moving & (self.stop_timer <= 0) & (self.rng.random(len(self.v)) < self.stop_rate * dt)
         start[0] &= drive_ego
-        self.stop_timer = np.where(start, self.rng.uniform(*p.sudden_stop_s, len(self.v)), self.stop_timer)
+        self.stop_timer = np.where(start, self.stop_s, self.stop_timer)
         # The stop timer only runs down once the NPC has come to a halt.
         self.stop_timer = np.where(self.v < 0.1, np.maximum(self.stop_timer - dt, 0.0), self.stop_timer)
         acc = self.idm()

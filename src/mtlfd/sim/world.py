@@ -74,7 +74,13 @@ class World:
         self.ego = EgoState(float(pos[0, 0]), float(pos[0, 1]), float(head[0]), 0.0)
         self.route_index, self.lane_s, self.lateral, self.route_s = 0, start_s, 0.0, 0.0
         self.traffic = Traffic(
-            town, cfg.n_vehicles, cfg.traffic, np.random.default_rng(traffic_ss), start_lane, start_s
+            town,
+            cfg.n_vehicles,
+            cfg.traffic,
+            np.random.default_rng(traffic_ss),
+            start_lane,
+            start_s,
+            self.route.lanes,
         )
         self.peds = Pedestrians(
             get_sidewalks(cfg.town), cfg.n_pedestrians, cfg.pedestrians, np.random.default_rng(ped_ss)
