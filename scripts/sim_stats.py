@@ -12,6 +12,13 @@ and the longest any NPC stood still (a junction deadlock shows as a long wait); 
 frames split by cause (at a stop line it was not admitted past = red light / right of way, behind a
 vehicle, for a pedestrian); overtakes through the opposite lane; and what the noise did: share of
 frames with noise on, mean |executed - clean| with noise on and off (the labels stay clean).
+
+Label figures (issue 10): the share of stop frames (< 0.5 m/s) by visible cause and without one
+(``mtlfd.sim.annotate.stop_reason``); the ego's red-light entries (it enters a junction connector
+whose movement has been red for a whole frame); frames with > 10 % of the footprint on the sidewalk
+while noise acts or within ``NOISE_SETTLE_S`` after it vs noise-free ones; pedestrian affordances
+that lie outside the camera's field of view; and, from the primitive annotator run on each
+episode, the share of frames each primitive is on and of turn frames with no junction nearby.
 """
 
 from __future__ import annotations
