@@ -25,6 +25,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -76,6 +77,18 @@ def final_results(run_dir: Path) -> dict[str, Any]:
     closed = json.loads((run_dir / f"iter_{last}" / "eval" / "closed_loop.json").read_text())
     expert = json.loads((run_dir / "expert_eval" / "closed_loop.json").read_text())
     return {"rows": rows, "episodes": closed["episodes"], "expert": expert["episodes"]}
+
+
+def final_done(run_dir: Path) -> bool:
+    """True when the run's last iteration has been scored (its table's last row has episodes)."""
+    rows = list(csv.DictReader((run_dir / "iterations.csv").open()))
+    return bool(rows) and int(rows[-1]["episodes"] or 0) > 0 and (run_dir / "expert_eval").is_dir()
+
+
+def store_finished(path: Path) -> bool:
+    """True when ``path`` holds a dataset whose generation finished."""
+    card = path / "card.json"
+    return card.is_file() and bool(json.loads(card.read_text()).get("finished"))
 
 
 def summarize(name: str, per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
@@ -147,32 +160,43 @@ def main() -> None:
         out / "logs" / "gen.log",
     )
 
-    def job(variant: str, seed: int) -> None:
-        run_dir = out / variant / f"seed{seed}"
-        run(dagger_cmd(run_dir, demos, seed, args.eval_seeds, [*VARIANTS[variant], *extra]),
-            out / "logs" / f"{variant}_{seed}.log")  # fmt: skip
+    bc_demos = out / "demos_bc"
+    bc_ready = threading.Lock()
 
-    dagger_like = [v for v in variants if v != "bc"]
+    def bc_data() -> None:
+        """A DART dataset as big as DAgger's seed-0 aggregate + its val set (made once, when that is done)."""
+        with bc_ready:
+            if store_finished(bc_demos):
+                return
+            reference = out / "dagger" / f"seed{seeds[0]}"
+            while not (reference / "iterations.csv").is_file() or not final_done(reference):
+                time.sleep(10)
+            rows = final_results(reference)["rows"]
+            val_card = json.loads((reference / "val" / "card.json").read_text())
+            frames = int(rows[-1]["frames_total"]) + int(val_card["frames"])
+            run(
+                generate_cmd(bc_demos, out / "gen_bc", ["episodes=null", f"frames={frames}"]),
+                out / "logs" / "gen_bc.log",
+            )
+
+    def job(variant: str, seed: int) -> None:
+        if variant == "bc":
+            bc_data()
+            steps = sum(int(r["steps"]) for r in final_results(out / "dagger" / f"seed{seeds[0]}")["rows"])
+            overrides, data = ["dagger.beta=[1.0]", f"dagger.steps=[{steps}]"], bc_demos
+        else:
+            overrides, data = VARIANTS[variant], demos
+        cmd = dagger_cmd(out / variant / f"seed{seed}", data, seed, args.eval_seeds, [*overrides, *extra])
+        run(cmd, out / "logs" / f"{variant}_{seed}.log")
+
+    # priority order (two lanes take jobs in turn): the DAgger / BC comparison first, then the options
+    order = [v for v in ("dagger", "bc", "sampling", "speed") if v in variants]
+    jobs = [(v, s) for v in order for s in seeds]
     with ThreadPoolExecutor(args.lanes) as pool:
-        list(pool.map(lambda vs: job(*vs), [(v, s) for s in seeds for v in dagger_like]))
-        if "bc" in variants:
-            # BC at equal frames and steps: a DART dataset as big as DAgger's aggregate (+ its val set)
-            reference = final_results(out / "dagger" / f"seed{seeds[0]}")
-            val_card = json.loads((out / "dagger" / f"seed{seeds[0]}" / "val" / "card.json").read_text())
-            frames = int(reference["rows"][-1]["frames_total"]) + int(val_card["frames"])
-            steps = sum(int(r["steps"]) for r in reference["rows"])
-            bc_demos = out / "demos_bc"
-            gen_bc = generate_cmd(bc_demos, out / "gen_bc", ["episodes=null", f"frames={frames}"])
-            run(gen_bc, out / "logs" / "gen_bc.log")
-            bc = [
-                (seed, dagger_cmd(out / "bc" / f"seed{seed}", bc_demos, seed, args.eval_seeds,
-                                  ["dagger.beta=[1.0]", f"dagger.steps=[{steps}]", *extra]))
-                for seed in seeds
-            ]  # fmt: skip
-            list(pool.map(lambda sc: run(sc[1], out / "logs" / f"bc_{sc[0]}.log"), bc))
+        list(pool.map(lambda vs: job(*vs), jobs))
     summaries = [
         summarize(v, {s: final_results(out / v / f"seed{s}") for s in seeds})
-        for v in ["bc", *dagger_like] if v in variants
+        for v in order
     ]  # fmt: skip
     results = HERE / "results"
     results.mkdir(exist_ok=True)
