@@ -174,3 +174,22 @@ def test_bad_input_is_one_sentence_before_any_work(
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
     assert not (tmp_path / "demos").exists() and not (tmp_path / "run" / "data").exists()  # nothing ran
+
+
+def test_a_start_checkpoint_with_another_camera_is_refused(tmp_path: Path) -> None:
+    import lightning.pytorch as pl
+
+    from mtlfd.cli.dagger import check_start_camera
+    from mtlfd.eval.policy import CheckpointError
+    from mtlfd.training.module import MTLfDModule
+
+    model = {"history": 2, "encoder": {"type": "small_cnn", "channels": [8, 8, 8, 8, 8]}, "feature_dim": 32,
+             "fusion": {"type": "attention"}}  # fmt: skip
+    spec = {"history": 2, "height": 36, "width": 64, "camera": {"fov_deg": 100.0}}
+    trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    trainer.strategy.connect(MTLfDModule(model=model, loss={"type": "full"}, data_spec=spec))
+    path = tmp_path / "start.ckpt"
+    trainer.save_checkpoint(path)
+    check_start_camera(str(path), {"width": 64, "height": 36, "fov_deg": 100.0})  # its own camera: fine
+    with pytest.raises(CheckpointError, match="trained with camera width=64 but the rollouts record"):
+        check_start_camera(str(path), {"width": 128, "height": 72, "fov_deg": 100.0})
