@@ -88,6 +88,8 @@ class RunTimeEstimate(pl.Callback):
                 "on this machine (validation not included)"
             )
         message = "; ".join(parts)
+        if not trainer.is_global_zero:
+            return
         long_on_cpu = device == "cpu" and self.estimate.get("remaining_s", 0.0) > self.cpu_warn_hours * 3600
         if long_on_cpu:
             log.warning(
