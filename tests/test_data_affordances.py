@@ -13,10 +13,10 @@ import pytest
 
 from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M
 from mtlfd.plugins import load_builtins
+from mtlfd.sim import annotate
+from mtlfd.sim.config import SimConfig
+from mtlfd.sim.world import World
 
-annotate = pytest.importorskip("mtlfd.sim.annotate")
-SimConfig = pytest.importorskip("mtlfd.sim.config").SimConfig
-World = pytest.importorskip("mtlfd.sim.world").World
 load_builtins("sim")  # before conftest's registry snapshot, so the built-ins survive every test
 
 COLUMN = {name: i for i, name in enumerate(AFFORDANCES)}

@@ -18,7 +18,6 @@ from mtlfd.data.schema import ARRAYS
 from mtlfd.plugins import load_builtins
 from mtlfd.registry import RegistryError
 
-pytest.importorskip("mtlfd.sim.rollout")
 load_builtins("sim")  # before conftest's registry snapshot, so the built-ins survive every test
 
 

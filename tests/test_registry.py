@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
-from mtlfd.registries import ENCODERS
 from mtlfd.registry import Registry, RegistryError
-from mtlfd.training.train import load_components
 
 
 def test_register_get_build_and_list() -> None:
@@ -37,11 +40,28 @@ def test_duplicates_and_unknown_names_are_clear_errors() -> None:
         reg.build({"side": 1})
 
 
-def test_conftest_restores_registries_between_tests_part1() -> None:
-    load_components()
+INNER = """
+from mtlfd.registries import ENCODERS
+
+
+def test_a_registers():
     ENCODERS.register("temporary_test_encoder", object)
     assert "temporary_test_encoder" in ENCODERS
 
 
-def test_conftest_restores_registries_between_tests_part2() -> None:
+def test_b_sees_it_gone():
     assert "temporary_test_encoder" not in ENCODERS
+"""
+
+
+def test_conftest_restores_registries_between_tests(tmp_path: Path) -> None:
+    # An inner session with the real conftest, in a fixed order: the second test fails unless the
+    # conftest restored the registry after the first (a pair of outer tests would rely on run order).
+    shutil.copy(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
+    (tmp_path / "test_inner.py").write_text(INNER)
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(tmp_path / "test_inner.py")],
+        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stdout[-2000:]
+    assert "2 passed" in run.stdout
