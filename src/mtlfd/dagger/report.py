@@ -44,9 +44,9 @@ def markdown(rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None
             if r.get("episodes")
             else "–"
         )
-        cells = [r["iteration"], r["beta"], r["episodes_added"], r["frames_added"], r["frames_total"],
-                 r["policy_fraction"], r["takeovers"], r["steps"], r["val_control_mse"], success,
-                 r["route_completion"], r["driving_score"]]  # fmt: skip
+        cells = [r["iteration"], f"{float(r['beta']):g}", r["episodes_added"], r["frames_added"],
+                 r["frames_total"], r["policy_fraction"], r["takeovers"], r["steps"], r["val_control_mse"],
+                 success, r["route_completion"], r["driving_score"]]  # fmt: skip
         lines.append("| " + " | ".join(_fmt(c) for c in cells) + " |")
     text = "\n".join(lines) + "\n"
     if expert is not None:
