@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/bad_inputs.py                       # every case -> docs/reliability.md
     .venv/bin/python scripts/bad_inputs.py --only train_lr,dataset_verify_nan   # a few, printed only
+    .venv/bin/python scripts/bad_inputs.py --only train_lr --update   # rerun those rows of the page
 
 Each case runs one command in a fresh process and records what it printed, its exit code and how
 long it took. A user error must be one line on stderr with exit code 2, before any work starts;
@@ -167,7 +168,7 @@ CASES: tuple[Case, ...] = (
     _train(
         "train_deleted_array",
         "dataset with a deleted array",
-        "array metadata is missing",
+        "has no arrays ['affordances']",
         data=("data.path={work}/deleted_array", "data.generate=null"),
     ),
     # --- generation
@@ -224,9 +225,10 @@ CASES: tuple[Case, ...] = (
     ),
     Case(
         "dataset_info_truncated",
-        "info on a dataset with a truncated chunk",
+        "info on a dataset with a truncated frame chunk (info reads labels only)",
         ("mtlfd-dataset", "info", "{work}/truncated_chunk"),
-        "chunk is corrupt or truncated",
+        "not verified (run mtlfd-dataset verify PATH)",
+        code=0,
     ),
     Case(
         "dataset_verify_truncated",
@@ -430,6 +432,8 @@ def try_case(case: Case, work: Path) -> dict:
     """Runs one case; returns its row (printed lines, exit code, seconds, whether it met the bar)."""
     run, seconds = _run(case.command(work))
     lines = printed(run)
+    if case.code == 0:  # a command that works: show the line that answers the question
+        lines = [" ".join(line.replace("│", " ").split()) for line in lines if case.expect in line]
     one_line = (
         len([line for line in run.stderr.splitlines() if line.strip() and not LOG_LINE.match(line)]) == 1
     )
@@ -446,8 +450,9 @@ def _cell(text: str) -> str:
 def table(rows: list[dict], work: Path) -> str:
     head = ["| # | bad input | command | what it printed | exit | s |", "|---|---|---|---|---|---|"]
     body = []
-    for i, row in enumerate(rows, 1):
+    for row in rows:
         case = row["case"]
+        i = CASES.index(case) + 1
         shown = [
             a for a in case.command(work) if a not in TRAIN and a not in EVAL and not a.startswith("hydra.")
         ]
@@ -472,23 +477,38 @@ def table(rows: list[dict], work: Path) -> str:
 BEGIN, END = "<!-- bad_inputs.py: begin -->", "<!-- bad_inputs.py: end -->"
 
 
-def write_table(page: Path, rows: list[dict], work: Path, minutes: float) -> None:
-    """Replaces the generated part of ``page`` (between :data:`BEGIN` and :data:`END`) with the table."""
-    failed = [r["case"].id for r in rows if not r["ok"]]
-    note = f"Cases marked **(!)** missed that bar: {', '.join(failed)}." if failed else "Every case met it."
-    summary = (
-        f"{len(rows)} cases, {len(rows) - len(failed)} met the bar; {minutes:.0f} min on 2 cores. {note}"
-    )
+def write_table(page: Path, rows: list[dict], work: Path, minutes: float, update: bool = False) -> None:
+    """Replaces the generated part of ``page`` (between :data:`BEGIN` and :data:`END`) with the table.
+
+    With ``update`` only the rows of ``rows`` are replaced; the others are kept from the page.
+    """
     text = page.read_text()
     head, rest = text.split(BEGIN, 1)
-    tail = rest.split(END, 1)[1]
-    page.write_text(f"{head}{BEGIN}\n{summary}\n\n{table(rows, work)}\n{END}{tail}")
+    old, tail = rest.split(END, 1)
+    lines = {int(line.split("|")[1]): line for line in old.splitlines() if re.match(r"^\| \d+ \|", line)}
+    fresh = table(rows, work).splitlines()
+    lines.update({int(line.split("|")[1]): line for line in fresh[2:]})
+    if not update:
+        lines = {int(line.split("|")[1]): line for line in fresh[2:]}
+    failed = [CASES[n - 1].id for n, line in sorted(lines.items()) if "**(!)**" in line]
+    note = f"Cases marked **(!)** missed that bar: {', '.join(failed)}." if failed else "Every case met it."
+    when = (
+        f"rows {', '.join(str(CASES.index(r['case']) + 1) for r in rows)} rerun with --update"
+        if update
+        else f"{minutes:.0f} min on 2 cores"
+    )
+    summary = f"{len(lines)} cases, {len(lines) - len(failed)} met the bar ({when}). {note}"
+    body = "\n".join([*fresh[:2], *(lines[n] for n in sorted(lines))])
+    page.write_text(f"{head}{BEGIN}\n{summary}\n\n{body}\n{END}{tail}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--work", type=Path, default=ROOT / "outputs" / "bad_inputs", help="fixtures folder")
     parser.add_argument("--only", default="", help="comma-separated case ids (then no page is written)")
+    parser.add_argument(
+        "--update", action="store_true", help="with --only: rewrite just those rows of the page"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "reliability.md")
     args = parser.parse_args()
     chosen = [c for c in CASES if not args.only or c.id in args.only.split(",")]
@@ -503,8 +523,10 @@ def main() -> None:
             f"{row['lines'][-1] if row['lines'] else ''}"[:200]
         )
     failed = [r["case"].id for r in rows if not r["ok"]]
-    if not args.only:
-        write_table(args.out, rows, args.work.resolve(), (time.perf_counter() - start) / 60)
+    if not args.only or args.update:
+        write_table(
+            args.out, rows, args.work.resolve(), (time.perf_counter() - start) / 60, update=bool(args.only)
+        )
         print(f"wrote {args.out} ({len(rows)} cases, {len(failed)} missed the bar)")
     raise SystemExit(1 if failed else 0)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -160,3 +161,33 @@ def test_a_broken_plugin_breaks_commands_in_one_line_and_not_import(tmp_path: Pa
     ]
     helped = _run(["-m", "mtlfd.cli.evaluate", "--help"], tmp_path)
     assert helped.returncode == 0 and helped.stdout.startswith("evaluate is powered by Hydra")
+
+
+@pytest.mark.slow
+def test_a_plugin_checkpoint_evaluates_in_two_worker_processes(tmp_path: Path) -> None:
+    # The example plugin's fusion (plugins/gated_fusion), trained 2 steps, then driven by evaluation
+    # workers: fresh processes, which must load the plugin themselves to rebuild the network.
+    from fixtures_data import make_synthetic_store
+
+    data = make_synthetic_store(tmp_path / "demos", [20, 20], height=36, width=64)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MTLFD_")}
+    env["OMP_NUM_THREADS"] = "1"
+    train = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "train.py"), "fusion=gated", "encoder=small_cnn",
+         "encoder.channels=[8,8,8,8,8]", "model.feature_dim=16", "data.history=2", f"data.path={data}",
+         "data.generate=null", "data.batch_size=4", "data.val_fraction=0.25", "trainer=cpu",
+         "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.enable_progress_bar=false",
+         f"hydra.run.dir={tmp_path}/run"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600,
+    )  # fmt: skip
+    assert train.returncode == 0, train.stderr[-3000:]
+    ckpt = tmp_path / "run" / "checkpoints" / "last.ckpt"
+    evaluate = subprocess.run(
+        [sys.executable, "-m", "mtlfd.cli.evaluate", f"checkpoint={ckpt}", "suite=tiny", "workers=2",
+         "suite.seeds=[0,1]", "suite.cells=[[straight,empty]]", "~suite.towns.heldout", "sim.stuck_s=3",
+         "progress=false", f"hydra.run.dir={tmp_path}/eval"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600,
+    )  # fmt: skip
+    assert evaluate.returncode == 0, evaluate.stderr[-3000:]
+    results = json.loads((tmp_path / "eval" / "closed_loop.json").read_text())
+    assert len(results["episodes"]) == 2
