@@ -176,7 +176,8 @@ def hydra_cli(
         if not {"-h", "--help", "--hydra-help"} & set(args):
             load_plugins()
         app = hydra.main(version_base="1.3", config_path=str(conf), config_name=config_name)(job)
-        sys.argv = [prog, *(a for a in args if a != "--debug")]
+        # argv[0] stays: Lightning's DDP launcher re-runs it in each rank
+        sys.argv = [saved_argv[0], *(a for a in args if a != "--debug")]
         os.environ["HYDRA_FULL_ERROR"] = "1"
         return app()
     except Exception as err:
