@@ -108,6 +108,11 @@ def test_wheel_installs_and_trains(tmp_path: Path) -> None:
     work.mkdir()
     where = _run([str(python), "-c", "import mtlfd.paths as p; print(p.config_dir())"], work)
     assert Path(where.stdout.strip()).is_relative_to(env_dir), where.stdout
+    gym = "import gymnasium as gym, mtlfd; env = gym.make('mtlfd/TownTiny-v0'); "
+    gym += "print(env.reset(seed=0)[0]['rgb'].shape)"
+    assert (
+        _run([str(python), "-c", gym], work).stdout.strip() == "(180, 320, 3)"
+    )  # docs/simulator.md's one-liner
     train = str(env_dir / "bin" / "mtlfd-train")
     job = _run([train, "--cfg", "job", "fusion=tinyplug", "encoder=small_cnn"], work)
     assert "type: tinyplug" in job.stdout and "type: small_cnn" in job.stdout
