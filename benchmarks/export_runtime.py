@@ -57,8 +57,8 @@ def quantized_copy(export_dir: Path, out_dir: Path, windows: list[dict[str, np.n
 
     QDQ format, per-channel int8 weights, uint8 activations whose ranges are calibrated on
     ``windows`` (graph input feeds). Static int8 runs onnxruntime's integer convolution kernels;
-    dynamic quantisation (int8 weights, activations quantised on the fly) was measured 2-3 x
-    *slower* than fp32 here, so it is not the reduced precision to compare.
+    dynamic quantisation (int8 weights, activations quantised on the fly) was measured 1.3-4.4 x
+    *slower* than onnxruntime fp32 here, so it is not the reduced precision to compare.
     """
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
