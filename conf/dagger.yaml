@@ -17,8 +17,9 @@ task_name: dagger
 dagger:
   # beta_k = probability that a step executes the expert's action in iteration k's rollouts; beta[0]
   # must be 1 (iteration 0 = the DART demonstrations), so the run has len(beta) iterations
-  beta: [1.0, 0.5, 0.0]
-  steps: [1200, 600, 600]  # optimizer steps per iteration (one value = the same for all)
+  # (3 DAgger iterations: with 2, one training seed of three still left the road in 13 of 18 episodes)
+  beta: [1.0, 0.5, 0.0, 0.0]
+  steps: [1200, 600, 600, 600]  # optimizer steps per iteration (one value = the same for all)
   episodes: 12  # rollouts recorded per iteration k >= 1
   max_frames: ${data.generate.max_frames}
   seed_base: 1000000  # rollout seeds: seed_base + 10000 k + j (apart from demonstration seeds)

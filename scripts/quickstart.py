@@ -1,9 +1,9 @@
 """`make quickstart`: the whole pipeline, CPU-sized, through the same commands a user types.
 
 1. ``mtlfd-generate``  expert demonstrations with DART noise in the tiny town (resumable);
-2. ``mtlfd-dagger``    behaviour cloning on them (iteration 0), then DAgger iterations: the policy
+2. ``mtlfd-dagger``    behaviour cloning on them (iteration 0), then 3 DAgger iterations: the policy
                        drives, the privileged expert labels every frame it sees, the frames join the
-                       data and the policy is fine-tuned; each iteration is scored closed-loop on the
+                       data and the policy is fine-tuned; the last iteration is scored closed-loop on the
                        tiny suite next to the expert (``iterations.md`` / ``.png``);
 3. ``mtlfd-evaluate``  the final policy once more with an overlay video of one episode.
 
@@ -40,9 +40,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--out", default="outputs/quickstart", help="folder for everything it writes")
     parser.add_argument("--episodes", type=int, default=12, help="demonstration episodes")
-    parser.add_argument("--beta", default="1.0,0.5,0.0", help="DAgger beta schedule (iteration 0 first)")
+    parser.add_argument("--beta", default="1.0,0.5,0.0,0.0", help="DAgger beta schedule (iteration 0 first)")
     # iteration 0 needs the most: 300 steps never start the car (BC's inertia), 600 drive a little
-    parser.add_argument("--steps", default="1200,600,600", help="training steps per DAgger iteration")
+    parser.add_argument("--steps", default="1200,600,600,600", help="training steps per DAgger iteration")
+    parser.add_argument(
+        "--evaluate-all", action="store_true", help="score every iteration, not only the last (+~40 s each)"
+    )
     parser.add_argument("--rollouts", type=int, default=12, help="DAgger rollout episodes per iteration")
     args = parser.parse_args()
     out = (ROOT / args.out).resolve()
@@ -59,8 +62,9 @@ def main() -> None:
         "dagger": run(
             "dagger",
             [PYTHON, "-m", "mtlfd.cli.dagger", *common, f"dagger.beta=[{args.beta}]",
-             f"dagger.steps=[{args.steps}]", f"dagger.episodes={args.rollouts}", "dagger.evaluate=true",
-             "trainer.enable_progress_bar=false", f"hydra.run.dir={dagger}"],
+             f"dagger.steps=[{args.steps}]", f"dagger.episodes={args.rollouts}",
+             f"dagger.evaluate={str(args.evaluate_all).lower()}", "trainer.enable_progress_bar=false",
+             f"hydra.run.dir={dagger}"],
         ),
     }  # fmt: skip
     last = len(args.beta.split(",")) - 1
