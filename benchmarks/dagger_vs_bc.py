@@ -3,7 +3,8 @@ BC-failure options (oversampling, a speed head) against the default, over severa
 
 Every variant is one ``mtlfd-dagger`` run (BC is the one-iteration run ``dagger.beta=[1.0]``):
 
-* ``dagger``    the recipe's beta schedule and steps on the recipe's demonstrations;
+* ``dagger``    beta 1, 0.5, 0 with 1200 + 600 + 600 steps on 12 demonstration episodes;
+* ``dagger4``   the shipped recipe (``conf/dagger.yaml``): one more iteration, beta 0, 600 steps;
 * ``bc``        one iteration of behaviour cloning for the same total steps, on demonstrations with
                 as many frames as the DAgger aggregate (a bigger DART dataset, generated once);
 * ``sampling``  DAgger with ``data.sampling={start: 4, turn: 2, halt: 2}``;
@@ -37,7 +38,9 @@ ROOT = HERE.parent
 #: The tiny recipe, as the quickstart runs it.
 CAMERA = ["sim.sensors.rgb.width=128", "sim.sensors.rgb.height=72"]
 VARIANTS: dict[str, list[str]] = {
-    "dagger": [],
+    "dagger": ["dagger.beta=[1.0,0.5,0.0]", "dagger.steps=[1200,600,600]"],
+    # the shipped tiny recipe (conf/dagger.yaml): one more iteration of beta = 0
+    "dagger4": ["dagger.beta=[1.0,0.5,0.0,0.0]", "dagger.steps=[1200,600,600,600]"],
     "sampling": ["data.sampling={start:4.0,turn:2.0,halt:2.0}"],
     "speed": ["aux.speed=0.05"],
 }
@@ -81,6 +84,8 @@ def final_results(run_dir: Path) -> dict[str, Any]:
 
 def final_done(run_dir: Path) -> bool:
     """True when the run's last iteration has been scored (its table's last row has episodes)."""
+    if not (run_dir / "iterations.csv").is_file():
+        return False
     rows = list(csv.DictReader((run_dir / "iterations.csv").open()))
     return bool(rows) and int(rows[-1]["episodes"] or 0) > 0 and (run_dir / "expert_eval").is_dir()
 
@@ -127,7 +132,7 @@ def markdown(summaries: Sequence[Mapping[str, Any]], args: argparse.Namespace) -
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summaries:
-        per_seed = ", ".join(f"{v:.2f}" for v in s["per_seed_success"].values())
+        per_seed = ", ".join(f"s{k} {v:.2f}" for k, v in s["per_seed_success"].items())
         frames = "/".join(str(v) for v in s["frames"].values())
         steps = "/".join(str(v) for v in s["steps"].values())
         lines.append(
@@ -145,21 +150,17 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("outputs/dagger_vs_bc"))
     parser.add_argument("--seeds", default="0,1,2", help="training seeds")
     parser.add_argument("--eval-seeds", default="10,11,12,13,14", help="tiny-suite seeds to score on")
-    parser.add_argument("--variants", default="dagger,bc,sampling,speed")
+    parser.add_argument("--variants", default="dagger,bc,dagger4,sampling,speed")
     parser.add_argument("--episodes", type=int, default=12, help="DAgger's demonstration episodes")
     parser.add_argument("--lanes", type=int, default=2, help="runs at a time (one core each)")
     parser.add_argument("--extra", default="", help="space-separated overrides for every run")
+    parser.add_argument("--report-only", action="store_true", help="summarize the finished runs, run nothing")
     args = parser.parse_args()
     out = args.out.resolve()
     seeds = [int(s) for s in args.seeds.split(",")]
     variants = args.variants.split(",")
     extra = args.extra.split()
     demos = out / "demos"
-    run(
-        generate_cmd(demos, out / "gen", [f"episodes={args.episodes}", "frames=null"]),
-        out / "logs" / "gen.log",
-    )
-
     bc_demos = out / "demos_bc"
     bc_ready = threading.Lock()
 
@@ -190,13 +191,19 @@ def main() -> None:
         run(cmd, out / "logs" / f"{variant}_{seed}.log")
 
     # priority order (two lanes take jobs in turn): the DAgger / BC comparison first, then the options
-    order = [v for v in ("dagger", "bc", "sampling", "speed") if v in variants]
+    order = [v for v in ("dagger", "bc", "dagger4", "sampling", "speed") if v in variants]
     jobs = [(v, s) for v in order for s in seeds]
-    with ThreadPoolExecutor(args.lanes) as pool:
-        list(pool.map(lambda vs: job(*vs), jobs))
+    if not args.report_only:
+        run(
+            generate_cmd(demos, out / "gen", [f"episodes={args.episodes}", "frames=null"]),
+            out / "logs" / "gen.log",
+        )
+        with ThreadPoolExecutor(args.lanes) as pool:
+            list(pool.map(lambda vs: job(*vs), jobs))
+    finished = {v: [s for s in seeds if final_done(out / v / f"seed{s}")] for v in order}
     summaries = [
-        summarize(v, {s: final_results(out / v / f"seed{s}") for s in seeds})
-        for v in order
+        summarize(v, {s: final_results(out / v / f"seed{s}") for s in finished[v]})
+        for v in order if finished[v]
     ]  # fmt: skip
     results = HERE / "results"
     results.mkdir(exist_ok=True)
