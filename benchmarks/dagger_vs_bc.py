@@ -83,11 +83,16 @@ def final_results(run_dir: Path) -> dict[str, Any]:
 
 
 def final_done(run_dir: Path) -> bool:
-    """True when the run's last iteration has been scored (its table's last row has episodes)."""
-    if not (run_dir / "iterations.csv").is_file():
+    """True when every iteration of the run's schedule (its ``.hydra/config.yaml``) is in its table and
+    the last one has been scored."""
+    from omegaconf import OmegaConf
+
+    table, config = run_dir / "iterations.csv", run_dir / ".hydra" / "config.yaml"
+    if not table.is_file() or not config.is_file():
         return False
-    rows = list(csv.DictReader((run_dir / "iterations.csv").open()))
-    return bool(rows) and int(rows[-1]["episodes"] or 0) > 0 and (run_dir / "expert_eval").is_dir()
+    rows = list(csv.DictReader(table.open()))
+    planned = len(OmegaConf.load(config).dagger.beta)
+    return len(rows) == planned and int(rows[-1]["episodes"] or 0) > 0
 
 
 def store_finished(path: Path) -> bool:
