@@ -14,7 +14,7 @@ from fixtures_data import real_dataset_path
 from mtlfd.cli.evaluate import training_data_spec
 from mtlfd.cli.export import default_out_dir, export
 from mtlfd.data.windows import load_windows
-from mtlfd.deploy.export import FORMATS, PARITY_TOL, export_checkpoint, flat_name
+from mtlfd.deploy.export import FORMATS, PARITY_TOL, export_checkpoint, flat_outputs
 from mtlfd.deploy.runtime import ExportedModel, ExportError
 from mtlfd.eval.policy import CheckpointError, Policy
 from mtlfd.eval.runner import PolicySpec
@@ -102,8 +102,7 @@ def test_export_matches_the_checkpoint_on_recorded_windows(
     assert got["controls"].shape == (16, 3)
     np.testing.assert_allclose(got["controls"], expected["controls"].numpy(), atol=PARITY_TOL, rtol=0)
     # every output of the network is a named output: auxiliary heads and each attention stage
-    flat = {flat_name(k): v for k, v in expected.items() if k != "attention"}
-    flat.update({f"attention.{k}": v for k, v in expected["attention"].items()})
+    flat = flat_outputs(expected)
     assert sorted(got) == sorted(flat) and {"presence_logits", "predicted_speed"} <= set(got)
     for key, value in flat.items():
         np.testing.assert_allclose(got[key], value.numpy(), atol=1e-3, rtol=1e-4, err_msg=key)

@@ -63,13 +63,14 @@ def network_key(name: str) -> str:
     return key if key in INPUTS else name
 
 
-def output_names(out: Mapping[str, Any]) -> tuple[str, ...]:
-    """The flat output names of a network output dict: ``controls`` first, then the other tensors in
-    the network's order (``affordances``, ``primitive_logits``, and ``presence_logits`` /
-    ``predicted_speed`` where the model has those heads), then ``attention.<stage>`` per attention stage."""
-    tensors = [flat_name(k) for k in out if k != "attention"]
-    tensors.sort(key=lambda k: k != "controls")
-    return (*tensors, *(f"attention.{k}" for k in out.get("attention") or {}))
+def flat_outputs(out: Mapping[str, Any]) -> dict[str, Any]:
+    """A network output dict as the graph's named outputs: ``controls`` first, then the other tensors
+    in the network's order (``affordances``, ``primitive_logits``, and ``presence_logits`` /
+    ``predicted_speed`` where the model has those heads), then ``attention.<stage>`` per stage."""
+    flat = {flat_name(k): v for k, v in out.items() if k != "attention"}
+    flat = {"controls": flat.pop("controls"), **flat}
+    flat.update({f"attention.{k}": v for k, v in (out.get("attention") or {}).items()})
+    return flat
 
 
 class DeployableNet(nn.Module):
@@ -77,7 +78,7 @@ class DeployableNet(nn.Module):
 
     Args:
         net: the trained network (eval mode).
-        outputs: the flat output names (:func:`output_names` of one of its outputs), in output order.
+        outputs: the graph's output names (the keys of :func:`flat_outputs` of one of its outputs).
     """
 
     def __init__(self, net: MTLfDNet, outputs: Sequence[str]) -> None:
@@ -94,9 +95,7 @@ class DeployableNet(nn.Module):
         self, frames: torch.Tensor, speed: torch.Tensor, command: torch.Tensor
     ) -> tuple[torch.Tensor, ...]:
         """uint8 (B, T, H, W, 3) frames, (B,) m/s, (B,) int64 -> the outputs of :attr:`output_names`."""
-        out = self.net(frames.permute(0, 1, 4, 2, 3).float(), speed, command)
-        flat = {flat_name(k): v for k, v in out.items() if k != "attention"}
-        flat.update({f"attention.{k}": v for k, v in out["attention"].items()})
+        flat = flat_outputs(self.net(frames.permute(0, 1, 4, 2, 3).float(), speed, command))
         return tuple(flat[name] for name in self.output_names)
 
 
@@ -225,7 +224,8 @@ def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, fmt: str = "o
     example = example_inputs(policy.history, *(int(v) for v in policy.frame_size))
     with torch.no_grad():
         sample = policy.net(example[0].permute(0, 1, 4, 2, 3).float() / 255, *example[1:])
-    model = DeployableNet(policy.net, output_names(sample)).eval()
+    expected = {k: v.numpy() for k, v in flat_outputs(sample).items()}
+    model = DeployableNet(policy.net, tuple(expected)).eval()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     spec = build_spec(policy, model, fmt, checkpoint)
@@ -234,8 +234,6 @@ def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, fmt: str = "o
     else:
         _write_torchscript(model, example, out / FORMATS[fmt], spec)
     (out / "spec.json").write_text(json.dumps(spec, indent=2))
-    with torch.no_grad():
-        expected = dict(zip(model.output_names, (t.numpy() for t in model(*example)), strict=True))
     got = ExportedModel(out).run(*(t.numpy() for t in example))
     spec["check"] = {
         "window": "random uint8 frames, batch 2, seed 0",
