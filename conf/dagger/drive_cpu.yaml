@@ -1,9 +1,9 @@
 # @package _global_
-# The CPU recipe (docs/dagger.md): demonstrations, behaviour cloning and three DAgger iterations in the
+# The CPU recipe (docs/dagger.md): demonstrations, behaviour cloning and five DAgger iterations in the
 # default town with the small CNN on a 128x72 camera, sized for <= 60 min on a 2-core CPU.
 #   mtlfd-dagger dagger=drive_cpu
 # Then score it on both suites with seeds it never saw (docs/benchmark.md):
-#   mtlfd-evaluate suite=town checkpoint=<run>/iter_3/train/checkpoints/last.ckpt 'suite.seeds=[10,11,12]'
+#   mtlfd-evaluate suite=town checkpoint=<run>/iter_5/train/checkpoints/last.ckpt 'suite.seeds=[10,11,12]'
 defaults:
   - override /sim: default
   - override /data: default
@@ -33,8 +33,9 @@ suite:
     - [one_turn, empty]
     - [navigation_dynamic, regular]
 dagger:
-  beta: [1.0, 0.5, 0.25, 0.0]
-  steps: [3000, 1200, 1200, 1200]
+  # three iterations left it at 0.5 x the expert's success on the town slice; two more of beta 0 follow
+  beta: [1.0, 0.5, 0.25, 0.0, 0.0, 0.0]
+  steps: [3000, 1200, 1200, 1200, 1200, 1200]
   episodes: 12
   max_frames: 600
   workers: 2
