@@ -58,6 +58,7 @@ def test_nothing_there_is_masked_and_capped(world):
 def test_vehicle_20_m_ahead_in_the_same_lane_reads_20_m(world):
     t = world.traffic
     t.lane[1], t.s[1], t.v[1] = world.lane, world.lane_s + 20.0, 5.0
+    world.refresh()  # NPC poses follow their lane position, as after a simulation step
     out = read(world)
     assert out["lead_distance"][1] and out["lead_distance"][0] == pytest.approx(20.0, abs=0.01)
     assert out["lead_speed"] == (pytest.approx(5.0), True)
@@ -67,6 +68,7 @@ def test_oncoming_vehicle_in_the_opposite_lane(world):
     t, town = world.traffic, world.town
     opposite = int(town.opposite[world.lane])
     t.lane[2], t.s[2], t.v[2] = opposite, town.length[opposite] - world.lane_s - 30.0, 7.0
+    world.refresh()  # NPC poses follow their lane position, as after a simulation step
     out = read(world)
     assert out["oncoming_distance"] == (pytest.approx(30.0, abs=0.01), True)
     assert out["oncoming_speed"] == (pytest.approx(7.0), True)
