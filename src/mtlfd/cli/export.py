@@ -13,10 +13,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from mtlfd.paths import config_dir
+from mtlfd.cli.errors import checking, hydra_cli
 from mtlfd.plugins import load_builtins, load_plugins
 
 
@@ -45,14 +44,16 @@ def export(cfg: Mapping[str, Any] | DictConfig) -> Path:
     return export_checkpoint(plain["checkpoint"], out, fmt)
 
 
-@hydra.main(version_base="1.3", config_path=str(config_dir()), config_name="export")
-def main(cfg: DictConfig) -> None:
-    """Exports and prints where the artifact is (one sentence and exit code 1 on bad input)."""
-    try:
+def task(cfg: DictConfig) -> None:
+    """Exports and prints where the artifact is (bad input: one sentence, exit code 2)."""
+    with checking():
         spec = export(cfg)
-    except (KeyError, ValueError, RuntimeError) as err:  # CheckpointError is a ValueError
-        raise SystemExit(f"mtlfd-export: {err.args[0] if err.args else err}") from None
     print(f"exported {cfg.checkpoint} -> {spec.parent} (spec: {spec})")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point (``mtlfd-export checkpoint=PATH format=onnx|torchscript [--debug]``)."""
+    hydra_cli("mtlfd-export", "export", task, argv)
 
 
 if __name__ == "__main__":
