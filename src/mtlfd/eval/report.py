@@ -26,6 +26,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -715,7 +716,7 @@ def write_report(
     }
     js.write_text(json.dumps(_strict(payload), indent=2, default=_json_number))
     if wandb:
-        _log_wandb(plots, rows)
+        _log_wandb(plots, rows, out)
     return {"plots": plots, "markdown": md, "json": js, "rows": rows, "paired": paired, "convergence": conv}
 
 
@@ -736,11 +737,20 @@ def _json_number(value: Any) -> Any:
     raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
-def _log_wandb(plots: Sequence[Path], rows: Sequence[Mapping[str, Any]]) -> None:
-    """Logs the plots and the table to a wandb run (offline unless the user is logged in)."""
+def _log_wandb(plots: Sequence[Path], rows: Sequence[Mapping[str, Any]], out_dir: Path) -> Any:
+    """Logs the plots and the table to a wandb run (offline unless the user is logged in); returns the run."""
     import wandb
 
-    run = wandb.init(project="mtlfd", job_type="report", reinit=True)
+    from mtlfd.training.loggers import wandb_mode
+
+    # WANDB_DIR wins; else the run folder goes next to the report, not into whatever the cwd is
+    run = wandb.init(
+        project="mtlfd",
+        job_type="report",
+        dir=os.environ.get("WANDB_DIR") or str(out_dir),
+        mode=wandb_mode(),
+        reinit="finish_previous",
+    )
     columns = list(rows[0]) if rows else []
     table = wandb.Table(
         columns=columns,
@@ -751,3 +761,4 @@ def _log_wandb(plots: Sequence[Path], rows: Sequence[Mapping[str, Any]]) -> None
     )
     run.log({"report/table": table, **{f"report/{p.stem}": wandb.Image(str(p)) for p in plots}})
     run.finish()
+    return run

@@ -345,14 +345,16 @@ class AttentionClipCallback(pl.Callback):
             self._rendered.append(render_frame(info))
 
     def on_validation_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
-        """Writes the clip and hands it to every wandb logger."""
+        """Writes the clip and hands it (and its first frame as an image) to every wandb logger."""
         if not self._rendered or trainer.sanity_checking or not trainer.is_global_zero:
             return
         root = Path(self.dirpath or trainer.log_dir or trainer.default_root_dir)
         folder = root if self.dirpath else root / "attention_clips"
         name = f"epoch{trainer.current_epoch:03d}_step{trainer.global_step:06d}{self.suffix}"
         self.last_clip = write_clip(self._rendered, folder / name, self.fps)
-        self._rendered = []
+        first, self._rendered = self._rendered[0], []
         for logger in trainer.loggers:
             if isinstance(logger, WandbLogger):
+                # the clip, and its first frame as a still (wandb's media panel shows stills per step)
                 logger.log_video("val/attention_clip", [str(self.last_clip)], step=trainer.global_step)
+                logger.log_image("val/attention_frame", [first], step=trainer.global_step)

@@ -83,9 +83,14 @@ def wandb_mode() -> str:
 
 
 def wandb_logger(save_dir: str, project: str = "mtlfd", **kwargs: Any) -> Any:
-    """A Lightning ``WandbLogger`` writing under ``save_dir/wandb`` in :func:`wandb_mode`."""
+    """A Lightning ``WandbLogger`` in :func:`wandb_mode`, writing under ``$WANDB_DIR/wandb`` when that is
+    set (the user's choice, as wandb itself documents it) and under ``save_dir/wandb`` otherwise."""
     from lightning.pytorch.loggers import WandbLogger
 
     mode = wandb_mode()
     os.environ.setdefault("WANDB_MODE", mode)
-    return WandbLogger(save_dir=save_dir, project=project, offline=mode == "offline", **kwargs)
+    logger = WandbLogger(save_dir=save_dir, project=project, offline=mode == "offline", **kwargs)
+    if os.environ.get("WANDB_DIR"):
+        # only wandb's files move: trainer.log_dir (attention clips, ...) stays the run folder
+        logger._wandb_init["dir"] = os.environ["WANDB_DIR"]
+    return logger
