@@ -350,7 +350,7 @@ def build_grid_town(
 
     Args:
         seed: layout seed (which grid edges are missing, signal offsets); a held-out town is one seed away.
-        nx, ny: junctions per row / column (>= 2 each).
+        nx, ny: junctions per row / column (>= 2 each, and not 2x2: that grid is one loop).
         block_length: metres between neighbouring junction centres.
         lanes: lanes per direction.
         lane_width: metres.
@@ -360,11 +360,13 @@ def build_grid_town(
         sidewalk_width: metres of sidewalk outside each road edge.
 
     Raises:
-        ValueError: on a grid smaller than 2x2, blocks too short for the junctions, or bad counts.
+        ValueError: on a grid smaller than 3x2, blocks too short for the junctions, or bad counts.
     """
     half = lanes * lane_width + corner_radius
-    if nx < 2 or ny < 2:
-        raise ValueError(f"a grid town needs at least 2x2 junctions, got {nx}x{ny}")
+    if nx < 2 or ny < 2 or nx * ny < 6:
+        # a 2x2 grid is a single loop: without U-turns its two directions never reach each other
+        # (found by benchmarks/sim_fuzz.py: "lane 1 is unreachable from lane 3" at reset)
+        raise ValueError(f"a grid town needs at least 3x2 (or 2x3) junctions, got {nx}x{ny}")
     if lanes < 1 or lane_width <= 0 or sidewalk_width < 0:
         raise ValueError("lanes must be >= 1 and lane_width > 0, sidewalk_width >= 0")
     if block_length < 2 * half + 20.0:

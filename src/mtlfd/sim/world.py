@@ -68,7 +68,10 @@ class World:
         rng = np.random.default_rng(route_ss)
         roads = town.road_lane_ids
         start_lane = int(rng.choice(roads))
-        start_s = float(rng.uniform(10.0, town.length[start_lane] - 30.0))
+        # 10 m past the lane's start to 30 m before its end; a short block's lane (block_length near
+        # its minimum, found by benchmarks/sim_fuzz.py) is shorter than 40 m: start 10 m in, or midway
+        low = min(10.0, 0.5 * float(town.length[start_lane]))
+        start_s = float(rng.uniform(low, max(low, float(town.length[start_lane]) - 30.0)))
         self.route: Route = plan_route(town, start_lane, start_s, rng, cfg.n_goals)
         pos, head = town.polyline.pose(np.array([start_lane]), np.array([start_s]))
         self.ego = EgoState(float(pos[0, 0]), float(pos[0, 1]), float(head[0]), 0.0)
