@@ -92,14 +92,16 @@ def main() -> None:
 
 def headline(dagger: Path, last: int) -> str:
     """The policy's success x/N next to the expert's y/N on the same episodes, and where the report is."""
-    policy = json.loads((dagger / f"iter_{last}" / "eval" / "closed_loop.json").read_text())["episodes"]
-    expert = json.loads((dagger / "expert_eval" / "closed_loop.json").read_text())["episodes"]
-    wins = sum(bool(e["success"]) for e in policy)
-    expert_wins = sum(bool(e["success"]) for e in expert)
-    completion = sum(float(e["route_completion"]) for e in policy) / len(policy)
+    from mtlfd.dagger.loop import closed_scores
+
+    policy, expert = (
+        closed_scores(json.loads((folder / "closed_loop.json").read_text()))
+        for folder in (dagger / f"iter_{last}" / "eval", dagger / "expert_eval")
+    )
     return (
-        f"\n[quickstart] policy success {wins}/{len(policy)} (route completion {completion:.2f}), "
-        f"expert {expert_wins}/{len(expert)} on the same tiny-suite episodes; "
+        f"\n[quickstart] policy success {policy['successes']}/{policy['episodes']} "
+        f"(route completion {policy['route_completion']:.2f}), "
+        f"expert {expert['successes']}/{expert['episodes']} on the same tiny-suite episodes; "
         f"report: {dagger / 'iterations.md'}"
     )
 

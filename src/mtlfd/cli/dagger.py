@@ -1,6 +1,6 @@
 """``mtlfd-dagger``: DAgger with the privileged expert, one command (Hydra, ``conf/dagger.yaml``).
 
-    mtlfd-dagger                                  # tiny town, small CNN: BC, then 2 DAgger iterations
+    mtlfd-dagger                                  # tiny town, small CNN: BC, then 3 DAgger iterations
     mtlfd-dagger experiment=drive_cpu             # the CPU recipe
     mtlfd-dagger hydra.run.dir=<run folder>       # resume a killed run
 

@@ -139,7 +139,14 @@ def _init_worker(checkpoint: str) -> None:
     _Worker.policy = Policy.from_checkpoint(checkpoint)
 
 
-def record_rollout(root: str, sim_cfg: Mapping[str, Any], plan: RolloutPlan, index: int, digest: str) -> int:
+def record_rollout(
+    root: str,
+    sim_cfg: Mapping[str, Any],
+    annotators: Mapping[str, Any] | None,
+    plan: RolloutPlan,
+    index: int,
+    digest: str,
+) -> int:
     """Drives rollout ``index`` with the worker's policy, labels it with the expert and writes it.
 
     Returns:
@@ -153,8 +160,7 @@ def record_rollout(root: str, sim_cfg: Mapping[str, Any], plan: RolloutPlan, ind
     seed = plan.seed_base + index
     safety = Safety(**plan.safety) if plan.safety is not None else None
     actor = MixingActor(_Worker.policy, plan.beta, safety, rng_seed=plan.iteration)
-    card = store.read_card(root)
-    arrays, attrs = record_episode(sim_cfg, seed, plan.max_frames, card.get("annotators"), actor=actor)
+    arrays, attrs = record_episode(sim_cfg, seed, plan.max_frames, annotators, actor=actor)
     attrs.update(
         source="dagger",
         iteration=plan.iteration,
@@ -182,7 +188,8 @@ def collect(root: str | Path, plan: RolloutPlan, workers: int = 1, progress: boo
     from tqdm.auto import tqdm
 
     root = Path(root)
-    sim_cfg = store.read_card(root)["sim"]
+    card = store.read_card(root)
+    sim_cfg, annotators = card["sim"], card.get("annotators")
     store.discard_partials(root)
     done = iteration_episodes(root, plan.iteration)
     todo = [i for i in plan.indices() if i not in done]
@@ -206,16 +213,22 @@ def collect(root: str | Path, plan: RolloutPlan, workers: int = 1, progress: boo
     with bar:
         if workers <= 1 or len(todo) <= 1:
             for index in todo:
-                finished(record_rollout(str(root), sim_cfg, plan, index, digest))
+                finished(record_rollout(str(root), sim_cfg, annotators, plan, index, digest))
         else:
-            for frames in _pool(str(root), sim_cfg, plan, todo, digest, workers):
+            for frames in _pool(str(root), sim_cfg, annotators, plan, todo, digest, workers):
                 finished(frames)
     store.refresh_card(root)
     return counts
 
 
 def _pool(
-    root: str, sim_cfg: Mapping[str, Any], plan: RolloutPlan, todo: list[int], digest: str, workers: int
+    root: str,
+    sim_cfg: Mapping[str, Any],
+    annotators: Mapping[str, Any] | None,
+    plan: RolloutPlan,
+    todo: list[int],
+    digest: str,
+    workers: int,
 ) -> Iterator[int]:
     """Runs the rollouts in ``workers`` forkserver processes (torch imported once, as in evaluation)."""
     context = get_context("forkserver")
@@ -227,7 +240,7 @@ def _pool(
         running: set[Future] = set()
         while True:
             while len(running) < workers and (index := next(pending, None)) is not None:
-                running.add(pool.submit(record_rollout, root, sim_cfg, plan, index, digest))
+                running.add(pool.submit(record_rollout, root, sim_cfg, annotators, plan, index, digest))
             if not running:
                 return
             finished, running = wait(running, return_when=FIRST_COMPLETED)

@@ -24,7 +24,7 @@ import copy
 import json
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -127,7 +127,8 @@ class DaggerConfig:
 
 
 def _as_list(value: Any) -> list[Any]:
-    return list(value) if isinstance(value, Sequence | list) and not isinstance(value, str) else [value]
+    """A scalar setting as a one-element list (``dagger.steps=600``), a list as it is."""
+    return list(value) if isinstance(value, list | tuple) else [value]
 
 
 class DaggerRun:
