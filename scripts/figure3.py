@@ -33,7 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: The paper's three variants (MT-LfD, no attention, no auxiliary tasks) and the spatial reading.
 PAPER_VARIANTS = ("attention-full", "concat-full", "attention-none", "spatial_attention-full")
-ALL_VARIANTS = tuple(f"{f}-{a}" for f in ("attention", "concat", "spatial_attention") for a in ("full", "none"))
+FUSIONS = ("attention", "concat", "spatial_attention")
+ALL_VARIANTS = tuple(f"{fusion}-{aux}" for fusion in FUSIONS for aux in ("full", "none"))
 
 
 def run(args: list[str], log: Path) -> None:
@@ -103,8 +104,9 @@ def main() -> None:
                 expert / "eval.log",
             )  # fmt: skip
         run([PYTHON, "-m", "mtlfd.eval.intervention", str(out)], out / "interventions.log")
-    run([PYTHON, "-m", "mtlfd.cli.report", f"multirun={out}", f"out_dir={out / 'report'}"], out / "report.log")
-    print(f"[figure3] done in {time.perf_counter() - start:.0f} s; report: {out / 'report' / 'report.md'}")
+    report = out / "report"
+    run([PYTHON, "-m", "mtlfd.cli.report", f"multirun={out}", f"out_dir={report}"], out / "report.log")
+    print(f"[figure3] done in {time.perf_counter() - start:.0f} s; report: {report / 'report.md'}")
 
 
 if __name__ == "__main__":
