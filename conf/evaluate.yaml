@@ -14,6 +14,7 @@ task_name: evaluate
 policy: expert  # the privileged rule-based expert; ignored when checkpoint is set
 checkpoint: null  # a Lightning checkpoint (weights only are read)
 export: null  # or an mtlfd-export artifact folder (ONNX on onnxruntime, TorchScript on torch.jit)
+intervention: none  # none | gt | shuffle | zero: what feeds a checkpoint's control path (mtlfd.eval.intervention)
 camera_from_checkpoint: true  # drive with the camera the checkpoint / export was trained on (size, FOV)
 expert: null  # EXPERTS config for policy=expert; null = the sim config's expert
 workers: 2  # parallel episode processes (this machine has 2 cores)

@@ -239,3 +239,29 @@ def test_interventions_table_is_paired_by_seed(tmp_path: Path) -> None:
     assert rows["gt"]["none_control_mse"] == pytest.approx(0.11)
     table = write_report(root, tmp_path / "report")["markdown"].read_text()
     assert "## Interventions" in table and "| default | gt | 3 | 0.1100 | -0.02000" in table
+
+
+def _closed_loop(success: float) -> str:
+    """A ``closed_loop.json`` whose overall row has ``success`` (the other scores alike)."""
+    scores = {key: {"mean": success} for key in ("success", "route_completion", "driving_score")}
+    return json.dumps({"aggregate": [{**scores, "infractions_per_km": {"mean": 0.0}}], "episodes": []})
+
+
+def test_closed_loop_interventions_are_paired_by_seed(tmp_path: Path) -> None:
+    from mtlfd.eval.report import intervention_rows
+
+    root = tmp_path / "grid"
+    for seed in range(3):
+        job = root / str(seed)
+        _write_curves(job, {"fusion": "attention", "seed": seed}, {"val/control_mse": [0.1]})
+        (job / "closed_loop.json").write_text(_closed_loop(0.5 + 0.1 * seed))
+        (job / "closed_loop_gt.json").write_text(_closed_loop(0.7 + 0.1 * seed))  # +0.2 on every seed
+        if seed < 2:
+            (job / "closed_loop_shuffle.json").write_text(_closed_loop(0.2))  # two seeds only
+    rows = {r["mode"]: r for r in intervention_rows(load_jobs(root))}
+    assert "mean" not in rows["gt"]  # no offline numbers: closed loop only
+    assert rows["gt"]["closed"]["mean"] == pytest.approx(0.2) and rows["gt"]["closed"]["positive"] == 3
+    assert rows["gt"]["closed"]["none_success"] == pytest.approx(0.6)
+    assert rows["shuffle"]["closed"]["n"] == 2 and rows["shuffle"]["closed"]["mean"] == pytest.approx(-0.35)
+    table = write_report(root, tmp_path / "report")["markdown"].read_text()
+    assert "| default | gt | 3 | – | – | – | 0.600 | +0.200 [+0.200, +0.200] | 0 / 3 |" in table

@@ -4,10 +4,11 @@
     mtlfd-evaluate checkpoint=outputs/train/runs/<time>/checkpoints/best.ckpt suite=town workers=2
     mtlfd-evaluate checkpoint=... video=true              # + an overlay clip of the first episode(s)
     mtlfd-evaluate export=<folder written by mtlfd-export>   # an exported policy (onnxruntime / jit)
+    mtlfd-evaluate checkpoint=... intervention=gt         # ground-truth labels feed the control path
 
 Results go to the run folder as ``closed_loop.json`` + ``closed_loop.md``; when the checkpoint lies
 in a training run folder (``<run>/checkpoints/*.ckpt``) a copy goes next to that run's metrics, where
-``mtlfd-report`` finds it.
+``mtlfd-report`` finds it (``closed_loop_<mode>.json`` under ``intervention=gt|shuffle|zero``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from mtlfd.cli.errors import checking, hydra_cli
 
 #: The keys evaluation reads (the rest, e.g. ``paths`` and ``hydra``, is never resolved here).
 KEYS = ("suite", "sim", "policy", "checkpoint", "export", "expert", "workers", "device", "precision", "video",
-        "video_episodes", "video_format", "progress", "out_dir", "camera_from_checkpoint")  # fmt: skip
+        "video_episodes", "video_format", "progress", "out_dir", "camera_from_checkpoint",
+        "intervention")  # fmt: skip
 
 
 def _plain(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
@@ -49,7 +51,15 @@ def policy_spec(cfg: Mapping[str, Any]) -> Any:
         return PolicySpec("export", export=str(cfg["export"]), device=cfg["device"])
     if cfg.get("checkpoint"):
         return PolicySpec(
-            "checkpoint", str(cfg["checkpoint"]), device=cfg["device"], precision=str(cfg["precision"])
+            "checkpoint",
+            str(cfg["checkpoint"]),
+            device=cfg["device"],
+            precision=str(cfg["precision"]),
+            intervention=str(cfg.get("intervention") or "none"),
+        )
+    if (cfg.get("intervention") or "none") != "none":
+        raise ValueError(
+            f"intervention={cfg['intervention']} feeds a network's control path: set checkpoint=PATH"
         )
     if cfg.get("policy", "expert") != "expert":
         raise ValueError(
@@ -133,9 +143,16 @@ def evaluate(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
     paths = {"json": js, "markdown": md, "videos": videos}
     run_dir = _training_run_dir(spec.checkpoint)
     if run_dir is not None:
-        shutil.copy(js, run_dir / js.name)
-        paths["run_copy"] = run_dir / js.name
+        copy = run_dir / run_copy_name(spec.intervention)
+        shutil.copy(js, copy)
+        paths["run_copy"] = copy
     return {**results, "paths": paths}
+
+
+def run_copy_name(intervention: str) -> str:
+    """The name of the results' copy in the training run folder: ``closed_loop.json``, or
+    ``closed_loop_<mode>.json`` under an intervention (so it never replaces the plain score)."""
+    return "closed_loop.json" if intervention == "none" else f"closed_loop_{intervention}.json"
 
 
 def _training_run_dir(checkpoint: str | None) -> Path | None:

@@ -20,21 +20,36 @@ validation split and best checkpoint, and writes ``<job>/interventions.json``, w
 turns into a paired table (mode − none per seed)::
 
     python -m mtlfd.eval.intervention outputs/train/multiruns/<time>   # every job under it
+
+Closed loop, :class:`InterventionPolicy` does the same while the network drives
+(``mtlfd-evaluate checkpoint=... intervention=gt|shuffle|zero``). Each step the labels come from the
+privileged world, the way the generator labels a frame: the affordances and presence of
+:func:`mtlfd.sim.annotate.affordances`, and the primitives of the dataset's annotator over the last
+frames, with the clean action of an expert that watches (it does not drive). The annotator's centred
+window is cut at the current frame, since the future is not known yet. ``shuffle`` feeds the labels
+of a random earlier frame, at least :data:`SHUFFLE_LAG_S` back, from the frames this policy has seen
+(over all its episodes); before there is one it feeds the current labels.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from mtlfd import names
 
 INTERVENTIONS: tuple[str, ...] = ("none", "gt", "shuffle", "zero")
+#: ``shuffle`` closed loop draws labels at least this many seconds older than the current frame.
+SHUFFLE_LAG_S = 3.0
+#: Label rows kept for ``shuffle`` closed loop (the oldest are dropped).
+SHUFFLE_POOL = 5000
 #: Written into each job folder by :func:`run_interventions`; read by ``mtlfd.eval.report``.
 INTERVENTIONS_FILE = "interventions.json"
 
@@ -80,6 +95,88 @@ def aux_override(
         order = derangement(truth["affordances"].shape[0], generator or torch.Generator().manual_seed(0))
         return {k: v[order.to(v.device)] for k, v in truth.items()}
     return truth
+
+
+class InterventionPolicy:
+    """A checkpoint :class:`~mtlfd.eval.policy.Policy` whose control path is fed labels from the world.
+
+    It has the policy's calls (``check_env``, ``reset(env)``, ``act(obs)``, ``last_output``), so the
+    runner drives it like any other; see the module docstring for where each label comes from.
+
+    Args:
+        policy: the checkpoint policy.
+        mode: ``gt``, ``shuffle`` or ``zero`` (``none`` is the plain policy).
+        seed: seeds the ``shuffle`` draws.
+    """
+
+    def __init__(self, policy: Any, mode: str, seed: int = 0) -> None:
+        check_intervention(mode)
+        if mode == "none":
+            raise ValueError("intervention=none is the plain policy; wrap only gt, shuffle or zero")
+        from mtlfd.data.annotate import PrimitiveAnnotator
+        from mtlfd.eval.policy import ExpertPolicy
+
+        self.policy, self.mode = policy, mode
+        self.name = f"{policy.name} [intervention={mode}]"
+        self.annotator = PrimitiveAnnotator()
+        self.expert = ExpertPolicy()
+        self.rng = np.random.default_rng(seed)
+        self.pool: list[dict[str, np.ndarray]] = []
+        self._recent: deque[dict[str, Any]] = deque(maxlen=64)
+        self._env: Any = None
+
+    @property
+    def last_output(self) -> dict[str, Any] | None:
+        """The network's outputs of the last step (the overlay draws them)."""
+        return self.policy.last_output
+
+    def check_env(self, env: Any) -> None:
+        """The wrapped policy's camera check."""
+        self.policy.check_env(env)
+
+    def reset(self, env: Any = None) -> None:
+        """Starts an episode: the policy's history and the watching expert are reset on ``env``."""
+        self.policy.reset(env)
+        self.expert.reset(env)
+        self._env = env.unwrapped
+        self._recent.clear()
+
+    def labels(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """The current frame's (1, ·) ``affordances``, ``affordance_mask``, ``primitives`` from the world."""
+        from mtlfd.sim.annotate import affordances
+
+        world = self._env.world
+        values, mask = affordances(world)
+        self._recent.append(
+            {
+                "controls": self.expert.act(obs),
+                "speed": float(np.asarray(obs["speed"]).reshape(-1)[0]),
+                "command": int(np.asarray(obs["command"]).reshape(-1)[0]),
+                "in_junction": bool(world.in_junction),
+                "manoeuvre": int(getattr(self.expert._expert, "manoeuvre", 0)),
+                "affordances": values,
+            }
+        )
+        arrays = {key: np.stack([np.asarray(r[key]) for r in self._recent]) for key in self._recent[0]}
+        primitives = self.annotator(arrays, float(self._env.cfg.record_hz))[-1]
+        return {"affordances": values[None], "affordance_mask": mask[None], "primitives": primitives[None]}
+
+    def _shuffled(self, truth: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Another frame's labels: a random pool row at least :data:`SHUFFLE_LAG_S` older (or ``truth``)."""
+        lag = max(1, round(SHUFFLE_LAG_S * float(self._env.cfg.record_hz)))
+        eligible = len(self.pool) - lag
+        drawn = self.pool[int(self.rng.integers(eligible))] if eligible > 0 else truth
+        self.pool.append(truth)
+        del self.pool[:-SHUFFLE_POOL]
+        return drawn
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
+        """The network's controls with the mode's labels feeding its control path."""
+        truth = self.labels(obs)
+        fed = self._shuffled(truth) if self.mode == "shuffle" else truth
+        batch = {key: torch.as_tensor(value) for key, value in fed.items()}
+        override = aux_override(batch, "zero" if self.mode == "zero" else "gt")
+        return self.policy.act(obs, aux_override=override)
 
 
 @torch.no_grad()

@@ -212,8 +212,13 @@ class Policy:
         return torch.stack(tuple(self._frames)).unsqueeze(0)
 
     @torch.inference_mode()
-    def forward(self, obs: Mapping[str, Any]) -> dict[str, Any]:
-        """Pushes the observation into the history and runs the network; returns its raw output dict."""
+    def forward(
+        self, obs: Mapping[str, Any], aux_override: Mapping[str, torch.Tensor] | None = None
+    ) -> dict[str, Any]:
+        """Pushes the observation into the history and runs the network; returns its raw output dict.
+
+        ``aux_override`` replaces what feeds the control path (see :meth:`MTLfDNet.forward`).
+        """
         frames = self._window(obs["rgb"])
         speed = torch.as_tensor(np.asarray(obs["speed"], np.float32).reshape(1), device=self.device)
         command = torch.as_tensor(np.asarray(obs["command"], np.int64).reshape(1), device=self.device)
@@ -223,11 +228,18 @@ class Policy:
             else nullcontext()
         )
         with autocast:
-            return self.net(frames, speed, command)
+            override = {k: v.to(self.device) for k, v in (aux_override or {}).items()} or None
+            return self.net(frames, speed, command, aux_override=override)
 
-    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
-        """Observation dict (``rgb`` (H, W, 3) uint8, ``speed``, ``command``) -> (3,) float32 controls."""
-        self.last_output = self.forward(obs)
+    def act(
+        self, obs: Mapping[str, Any], aux_override: Mapping[str, torch.Tensor] | None = None
+    ) -> np.ndarray:
+        """Observation dict (``rgb`` (H, W, 3) uint8, ``speed``, ``command``) -> (3,) float32 controls.
+
+        ``aux_override``: what feeds the control path instead of the network's auxiliary predictions
+        (:class:`mtlfd.eval.intervention.InterventionPolicy`).
+        """
+        self.last_output = self.forward(obs, aux_override)
         controls = self.last_output["controls"][0]
         if isinstance(controls, torch.Tensor):
             controls = controls.float().cpu().numpy()

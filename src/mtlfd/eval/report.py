@@ -102,6 +102,8 @@ PAIRED_METRICS: dict[str, bool] = {
 CLOSED_LOOP_FILE = "closed_loop.json"
 #: Written per job by ``python -m mtlfd.eval.intervention`` (mode -> val control MSE).
 INTERVENTIONS_FILE = "interventions.json"
+#: ``mtlfd-evaluate intervention=<mode>`` copies its results into the job as ``closed_loop_<mode>.json``.
+CLOSED_LOOP_INTERVENTIONS: tuple[str, ...] = ("gt", "shuffle", "zero")
 CLOSED_LOOP_KEYS: tuple[str, ...] = ("success", "route_completion", "driving_score", "infractions_per_km")
 
 
@@ -120,6 +122,7 @@ class Job:
     closed_loop: dict[str, float] = field(default_factory=dict)
     episodes: list[dict[str, Any]] = field(default_factory=list)  # closed-loop episode rows
     interventions: dict[str, float] = field(default_factory=dict)  # mode -> val control MSE
+    closed_interventions: dict[str, float] = field(default_factory=dict)  # mode -> closed-loop success
     parameters: int | None = None  # trainable parameters of the job's network (its saved config)
 
 
@@ -275,6 +278,11 @@ def load_jobs(root: str | Path, columns: Mapping[str, str | None] | None = None)
             overall = scored["aggregate"][-1]
             job.closed_loop = {k: float(overall[k]["mean"]) for k in CLOSED_LOOP_KEYS}
             job.episodes = list(scored.get("episodes") or [])
+        for mode in CLOSED_LOOP_INTERVENTIONS:
+            scored_file = job_dir / f"closed_loop_{mode}.json"
+            if scored_file.is_file():
+                overall = json.loads(scored_file.read_text())["aggregate"][-1]
+                job.closed_interventions[mode] = float(overall["success"]["mean"])
         intervened = job_dir / INTERVENTIONS_FILE
         if intervened.is_file():
             job.interventions = {k: float(v) for k, v in json.loads(intervened.read_text()).items()}
@@ -544,41 +552,69 @@ def paired_rows(
 
 
 def intervention_rows(jobs: Sequence[Job]) -> list[dict[str, Any]]:
-    """Per variant and intervention mode: val control MSE under the mode minus without it, paired by
-    seed (mean, 95% t-interval, sign count). A guided network gets lower with ``gt`` and higher with
-    ``shuffle`` / ``zero``."""
+    """Per variant and intervention mode, paired by seed (mean, 95% t-interval, sign count): val control
+    MSE under the mode minus without it (offline), and closed-loop success under it minus without it
+    (``closed``, where ``mtlfd-evaluate intervention=<mode>`` scored the jobs). A guided network gets a
+    lower MSE and a higher success with ``gt``, and the opposite with ``shuffle`` / ``zero``."""
     rows = []
     for variant, members in by_variant(jobs).items():
-        scored = [j.interventions for j in members if "none" in j.interventions]
-        modes = sorted({m for s in scored for m in s} - {"none"})
+        offline = [j.interventions for j in members if "none" in j.interventions]
+        closed = [j for j in members if "success" in j.closed_loop]
+        modes = sorted(
+            {m for s in offline for m in s} - {"none"} | {m for j in closed for m in j.closed_interventions}
+        )
         for mode in modes:
-            pairs = [(s[mode], s["none"]) for s in scored if mode in s]
-            diff = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
-            none_mse = float(np.mean([p[1] for p in pairs]))
-            rows.append({"variant": variant, "mode": mode, "none_control_mse": none_mse, **diff})
+            row: dict[str, Any] = {"variant": variant, "mode": mode}
+            pairs = [(s[mode], s["none"]) for s in offline if mode in s]
+            if pairs:
+                diff = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
+                row |= {"none_control_mse": float(np.mean([p[1] for p in pairs])), **diff}
+            scored = [
+                (j.closed_interventions[mode], j.closed_loop["success"])
+                for j in closed
+                if mode in j.closed_interventions
+            ]
+            if scored:
+                row["closed"] = {
+                    "none_success": float(np.mean([p[1] for p in scored])),
+                    **paired_difference([p[0] for p in scored], [p[1] for p in scored]),
+                }
+            rows.append(row)
     return rows
 
 
+def _paired_cell(diff: Mapping[str, Any] | None, digits: int) -> list[str]:
+    """``mean [low, high]`` and ``negative / positive`` of a paired difference (dashes when absent)."""
+    if not diff:
+        return ["–", "–"]
+    ci = "" if math.isnan(diff["low"]) else f" [{diff['low']:+.{digits}f}, {diff['high']:+.{digits}f}]"
+    return [f"{diff['mean']:+.{digits}f}{ci}", f"{diff['negative']} / {diff['positive']}"]
+
+
 def intervention_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The interventions as a markdown table (mode − none, paired by seed)."""
+    """The interventions as a markdown table (mode − none, paired by seed; offline and closed loop)."""
     header = [
         "variant",
         "intervention",
         "seeds",
         "val control MSE (none)",
-        "mode − none [95% CI]",
+        "MSE: mode − none [95% CI]",
+        "lower / higher",
+        "closed-loop success (none)",
+        "success: mode − none [95% CI]",
         "lower / higher",
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
-        ci = "" if math.isnan(r["low"]) else f" [{r['low']:+.5f}, {r['high']:+.5f}]"
+        closed = r.get("closed")
         cells = [
             r["variant"],
             r["mode"],
-            str(r["n"]),
-            f"{r['none_control_mse']:.4f}",
-            f"{r['mean']:+.5f}{ci}",
-            f"{r['negative']} / {r['positive']}",
+            str(r.get("n", closed["n"] if closed else 0)),
+            f"{r['none_control_mse']:.4f}" if "none_control_mse" in r else "–",
+            *_paired_cell(r if "mean" in r else None, 5),
+            f"{closed['none_success']:.3f}" if closed else "–",
+            *_paired_cell(closed, 3),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -698,10 +734,12 @@ def write_report(
     interventions = intervention_rows(jobs)
     if interventions:
         sections += [
-            "## Interventions on the control path (val control MSE)\n",
+            "## Interventions on the control path (val control MSE, closed-loop success)\n",
             intervention_table(interventions),
-            "gt: the labels feed the control path; shuffle: another window's labels; zero: zeros "
-            "(`python -m mtlfd.eval.intervention`). Guided: gt lowers the MSE, shuffle / zero raise it.\n",
+            "gt: the labels feed the control path; shuffle: another frame's labels; zero: zeros. Offline "
+            "on the validation split (`python -m mtlfd.eval.intervention`), closed loop on the suite "
+            "(`mtlfd-evaluate intervention=<mode>`). Guided: gt lowers the MSE and raises the success, "
+            "shuffle / zero do the opposite.\n",
         ]
     sections.append("\n".join(f"![{p.stem}]({p.name})" for p in plots) + "\n")
     md = out / "report.md"

@@ -40,6 +40,8 @@ class PolicySpec:
         device: torch device for a checkpoint or export policy.
         precision: ``"32"`` or ``"bf16"`` (checkpoints; exports run in fp32).
         export: the ``mtlfd-export`` artifact folder when ``kind == "export"``.
+        intervention: what feeds a checkpoint's control path: ``none`` (its own auxiliary
+            predictions), ``gt``, ``shuffle`` or ``zero`` (:mod:`mtlfd.eval.intervention`).
     """
 
     kind: str = "expert"
@@ -48,6 +50,7 @@ class PolicySpec:
     device: str = "cpu"
     precision: str = "32"
     export: str | None = None
+    intervention: str = "none"
 
     def __post_init__(self) -> None:
         if self.kind not in ("expert", "checkpoint", "export"):
@@ -56,11 +59,23 @@ class PolicySpec:
             raise ValueError("a checkpoint policy needs checkpoint=PATH")
         if self.kind == "export" and not self.export:
             raise ValueError("an export policy needs export=PATH")
+        if self.intervention == "none":
+            return
+        from mtlfd.eval.intervention import check_intervention
+
+        check_intervention(self.intervention)
+        if self.kind != "checkpoint":
+            raise ValueError(
+                f"intervention={self.intervention} feeds a network's control path: it needs checkpoint=PATH"
+            )
 
     @property
     def label(self) -> str:
-        """``expert``, the checkpoint path or the export folder (labels results)."""
-        return {"expert": "expert", "checkpoint": str(self.checkpoint), "export": str(self.export)}[self.kind]
+        """``expert``, the checkpoint path or the export folder (labels results), with the intervention."""
+        label = {"expert": "expert", "checkpoint": str(self.checkpoint), "export": str(self.export)}[
+            self.kind
+        ]
+        return label if self.intervention == "none" else f"{label} [intervention={self.intervention}]"
 
     def build(self) -> Any:
         """The policy object (``reset(env)``, ``act(obs)``)."""
@@ -70,7 +85,12 @@ class PolicySpec:
             return ExpertPolicy(self.expert)
         if self.kind == "export":
             return Policy.from_export(self.export, device=self.device)
-        return Policy.from_checkpoint(self.checkpoint, device=self.device, precision=self.precision)
+        policy = Policy.from_checkpoint(self.checkpoint, device=self.device, precision=self.precision)
+        if self.intervention == "none":
+            return policy
+        from mtlfd.eval.intervention import InterventionPolicy
+
+        return InterventionPolicy(policy, self.intervention)
 
 
 @dataclass
