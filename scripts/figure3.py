@@ -11,8 +11,9 @@ For every (variant, seed) it runs, through the public command lines:
 2. ``mtlfd-evaluate`` of that job's ``last.ckpt`` on the tiny suite with evaluation seeds no job was
    tuned on (``--eval-seeds``; 6 episodes per seed), whose ``closed_loop.json`` lands in the job folder;
 
-then the expert once on the same episodes, the offline interventions (``gt``/``shuffle``/``zero``
-feeding the control path, ``python -m mtlfd.eval.intervention``) and ``mtlfd-report`` into
+then the expert once on the same episodes, the interventions (``gt``/``shuffle``/``zero`` feeding the
+control path: offline on every job, ``python -m mtlfd.eval.intervention``; closed loop on the
+``--intervene`` variants, ``mtlfd-evaluate intervention=<mode>``) and ``mtlfd-report`` into
 ``OUT/report``. Jobs run seed by seed, so a partial grid already holds paired seeds.
 
 Rerunning continues: a job whose ``summary.json`` exists is not trained again (a killed one resumes
@@ -54,6 +55,19 @@ def suite_args(seeds: str, workers: int) -> list[str]:
     return ["suite=tiny", f"suite.seeds=[{seeds}]", f"workers={workers}", "progress=false"]
 
 
+def score(folder: Path, args: argparse.Namespace, intervention: str = "none") -> None:
+    """Scores a job's ``last.ckpt`` closed loop (under ``intervention``) unless its results exist."""
+    name = "closed_loop" if intervention == "none" else f"closed_loop_{intervention}"
+    if (folder / f"{name}.json").is_file():
+        return
+    run(
+        [PYTHON, "-m", "mtlfd.cli.evaluate", f"checkpoint={folder / 'checkpoints' / 'last.ckpt'}",
+         f"intervention={intervention}", *suite_args(args.eval_seeds, args.workers),
+         f"hydra.run.dir={folder / ('eval' if intervention == 'none' else f'eval_{intervention}')}"],
+        folder / f"{name}.log",
+    )  # fmt: skip
+
+
 def job(out: Path, variant: str, seed: int, args: argparse.Namespace) -> None:
     """Trains (or resumes) one job and scores it closed loop, skipping whatever is already done."""
     fusion, aux = variant.rsplit("-", 1)
@@ -62,13 +76,7 @@ def job(out: Path, variant: str, seed: int, args: argparse.Namespace) -> None:
         overrides = [f"experiment={args.experiment}", f"fusion={fusion}", f"aux={aux}", f"seed={seed}",
                      f"data.path={out / 'data'}", "ckpt_path=last", *args.overrides]  # fmt: skip
         run([PYTHON, "train.py", *overrides, f"hydra.run.dir={folder}"], folder / "train.log")
-    if not (folder / "closed_loop.json").is_file():
-        checkpoint = folder / "checkpoints" / "last.ckpt"
-        run(
-            [PYTHON, "-m", "mtlfd.cli.evaluate", f"checkpoint={checkpoint}",
-             *suite_args(args.eval_seeds, args.workers), f"hydra.run.dir={folder / 'eval'}"],
-            folder / "eval.log",
-        )  # fmt: skip
+    score(folder, args)
 
 
 def main() -> None:
@@ -82,14 +90,23 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2", help="training seeds")
     parser.add_argument("--eval-seeds", default="20,21,22,23,24", help="tiny-suite seeds (6 episodes each)")
     parser.add_argument("--workers", type=int, default=1, help="parallel evaluation episodes")
+    parser.add_argument(
+        "--intervene",
+        default="attention-full,spatial_attention-full",
+        help="variants also scored closed loop under intervention=gt,shuffle,zero ('' for none)",
+    )
     parser.add_argument("--report-only", action="store_true", help="only rewrite OUT/report")
     parser.add_argument("overrides", nargs="*", help="extra train.py overrides, e.g. trainer.max_steps=600")
     args = parser.parse_args()
     named = {"paper": PAPER_VARIANTS, "all": ALL_VARIANTS}
     variants = named.get(args.variants) or tuple(args.variants.split(","))
-    unknown = sorted(set(variants) - set(ALL_VARIANTS))
+    intervene = tuple(filter(None, args.intervene.split(",")))
+    unknown = sorted(set(variants) - set(ALL_VARIANTS)) + sorted(set(intervene) - set(variants))
     if unknown:
-        raise SystemExit(f"[figure3] unknown variant(s) {unknown}; choose from {', '.join(ALL_VARIANTS)}")
+        raise SystemExit(
+            f"[figure3] unknown variant(s) {unknown}; --variants from {', '.join(ALL_VARIANTS)}, "
+            "--intervene from --variants"
+        )
     out = (ROOT / args.out).resolve()
     start = time.perf_counter()
     if not args.report_only:
@@ -103,6 +120,10 @@ def main() -> None:
                  f"hydra.run.dir={expert}"],
                 expert / "eval.log",
             )  # fmt: skip
+        for seed in map(int, args.seeds.split(",")):
+            for variant in intervene:
+                for mode in ("gt", "shuffle", "zero"):
+                    score(out / variant / f"seed{seed}", args, mode)
         run([PYTHON, "-m", "mtlfd.eval.intervention", str(out)], out / "interventions.log")
     report = out / "report"
     run([PYTHON, "-m", "mtlfd.cli.report", f"multirun={out}", f"out_dir={report}"], out / "report.log")
