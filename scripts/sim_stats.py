@@ -14,7 +14,7 @@ vehicle, for a pedestrian); overtakes through the opposite lane; and what the no
 frames with noise on, mean |executed - clean| with noise on and off (the labels stay clean).
 
 Label figures (issue 10): the share of stop frames (< 0.5 m/s) by visible cause and without one
-(``mtlfd.sim.annotate.stop_reason``); the ego's red-light entries (it enters a junction connector
+(``mtlfd.sim.affordances.stop_reason``); the ego's red-light entries (it enters a junction connector
 whose movement has been red for a whole frame); frames with > 10 % of the footprint on the sidewalk
 while noise acts or within ``NOISE_SETTLE_S`` after it vs noise-free ones; pedestrian affordances
 that lie outside the camera's field of view; and, from the primitive annotator run on each
@@ -34,10 +34,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 from omegaconf import OmegaConf
 
-from mtlfd.data.annotate import build_annotators
+from mtlfd.data.annotators import build_annotators
 from mtlfd.names import AFFORDANCES, PRIMITIVES
 from mtlfd.paths import REPO_ROOT
-from mtlfd.sim.annotate import STOP_REASONS, stop_reason
+from mtlfd.sim.affordances import STOP_REASONS, stop_reason
 from mtlfd.sim.rollout import Demonstrator
 from mtlfd.sim.state import RED
 from mtlfd.sim.traffic import FAR_M

@@ -1,6 +1,6 @@
 """The simulator's affordance annotator on constructed scenes with known answers.
 
-The rules live in ``mtlfd.sim.annotate`` (the simulator's); these tests pin the values the dataset
+The rules live in ``mtlfd.sim.affordances`` (the simulator's); these tests pin the values the dataset
 stores: a scene is a real World whose agents are moved to known places before annotating.
 """
 
@@ -13,7 +13,7 @@ import pytest
 
 from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M
 from mtlfd.plugins import load_builtins
-from mtlfd.sim import annotate
+from mtlfd.sim.affordances import affordances
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.world import World
 
@@ -37,7 +37,7 @@ def world():
 
 
 def read(world):
-    values, mask = annotate.affordances(world)
+    values, mask = affordances(world)
     return {n: (float(values[i]), bool(mask[i])) for n, i in COLUMN.items()}
 
 

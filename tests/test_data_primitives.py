@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtlfd.data.annotate import PrimitiveAnnotator, build_annotators, centred_mean
+from mtlfd.data.annotators import PrimitiveAnnotator, build_annotators, centred_mean
 from mtlfd.data.schema import MANOEUVRES
 from mtlfd.names import AFFORDANCES, COMMANDS, PRIMITIVES
 from mtlfd.registries import ANNOTATORS

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtlfd.data.annotate import PrimitiveAnnotator
+from mtlfd.data.annotators import PrimitiveAnnotator
 from mtlfd.names import PRIMITIVES
 from mtlfd.plugins import load_builtins
 from mtlfd.registries import EXPERTS
-from mtlfd.sim.annotate import affordances
+from mtlfd.sim.affordances import affordances
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.dynamics import EgoState
 from mtlfd.sim.expert import KEEP

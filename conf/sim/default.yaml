@@ -59,13 +59,17 @@ expert:
   type: rule_based
   version: 3           # mtlfd.sim.expert.EXPERT_VERSION: recorded on the dataset card
   overtake: true
+# Each sensor is a SENSORS entry by `type` with its constructor's keyword arguments (mtlfd.sim.sensors;
+# a plugin sensor is one more entry: docs/plugins.md). The keys not set here keep the class defaults.
 sensors:
-  rgb:
-    type: front_camera
-    width: 320
-    height: 180
-    fov_deg: 100.0
-  bev:
+  rgb:  # the front camera at driver height: the paper's 320x180 image, 100 deg horizontal FOV
+    type: front_camera  # ~1-2 ms/frame on one CPU thread (benchmarks/render_speed.py)
+    width: 320    # px
+    height: 180   # px
+    fov_deg: 100.0  # horizontal field of view, degrees, in (0, 180)
+    # mount_height 1.3 m, mount_forward 0.5 m, pitch_deg 8 (horizon ~40 % from the top),
+    # max_range 60 m (farther objects are not drawn; the ground fades into haze)
+  bev:  # heading-aligned bird's-eye view: ego heading up, ego drawn in cyan; < 1 ms/frame
     type: bev
-    size: 128
-    metres: 40.0
+    size: 128     # px, square
+    metres: 40.0  # m of world across the image (0.31 m/px); the view centre lies 0.3 x 40 m ahead

@@ -36,6 +36,6 @@ CONFIG_GROUPS: dict[str, Registry] = {
 BUILTIN_MODULES: dict[str, tuple[str, ...]] = {
     "models": ("mtlfd.models.encoders", "mtlfd.models.fusion", "mtlfd.models.heads", "mtlfd.training.losses"),
     "sim": ("mtlfd.sim.town", "mtlfd.sim.expert", "mtlfd.sim.human", "mtlfd.sim.sensors"),
-    "data": ("mtlfd.data.annotate", "mtlfd.data.augment"),
+    "data": ("mtlfd.data.annotators", "mtlfd.data.augment"),
     "eval": ("mtlfd.eval.suites",),
 }

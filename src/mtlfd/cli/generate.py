@@ -18,7 +18,7 @@ def preflight(cfg: Any) -> tuple[Any, dict[str, Any]]:
     """Checks the plan, the sim config and the annotators; returns ``(plan, resolved sim config)``."""
     from omegaconf import OmegaConf
 
-    from mtlfd.data.annotate import build_annotators
+    from mtlfd.data.annotators import build_annotators
     from mtlfd.data.generate import Plan, resolve_sim_config
 
     with checking():

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from mtlfd.data import store
-from mtlfd.data.annotate import build_annotators
+from mtlfd.data.annotators import build_annotators
 from mtlfd.data.schema import ARRAYS
 
 #: Bumped when the generation procedure changes what an episode contains for a given seed.
@@ -181,7 +181,7 @@ def _init_worker() -> None:
     from mtlfd.plugins import load_builtins, load_plugins
 
     load_builtins("sim")
-    importlib.import_module("mtlfd.data.annotate")
+    importlib.import_module("mtlfd.data.annotators")
     load_plugins()
     try:
         env = importlib.import_module("mtlfd.sim.env")

@@ -33,7 +33,7 @@ AGENT_COLUMNS: tuple[str, ...] = ("kind", "x", "y", "heading", "speed", "length"
 MANOEUVRES: tuple[str, ...] = ("keep", "out", "back")
 
 #: Codes of ``stop_reason``: why the ego stands still (< 0.5 m/s). All but ``unseen`` are causes the
-#: front camera shows (``mtlfd.sim.annotate.stop_reason`` has the rules).
+#: front camera shows (``mtlfd.sim.affordances.stop_reason`` has the rules).
 STOP_REASONS: tuple[str, ...] = ("moving", "vehicle", "pedestrian", "red_light", "junction", "unseen")
 
 

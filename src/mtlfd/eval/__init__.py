@@ -7,5 +7,5 @@
 * :mod:`~mtlfd.eval.metrics` — per-episode scores, mean and 95% CI over seeds;
 * :mod:`~mtlfd.eval.simlink` — the runner's one link to the simulator;
 * :mod:`~mtlfd.eval.report` — a training multirun folder -> the paper's Figure 3 + a table;
-* :mod:`~mtlfd.eval.visualize` — overlay frames, clips and ``AttentionClipCallback``.
+* :mod:`~mtlfd.eval.visualize` — overlay frames and clips (see also ``mtlfd.training.callbacks``).
 """

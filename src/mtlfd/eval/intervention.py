@@ -24,7 +24,7 @@ turns into a paired table (mode − none per seed)::
 Closed loop, :class:`InterventionPolicy` does the same while the network drives
 (``mtlfd-evaluate checkpoint=... intervention=gt|shuffle|zero``). Each step the labels come from the
 privileged world, the way the generator labels a frame: the affordances and presence of
-:func:`mtlfd.sim.annotate.affordances`, and the primitives of the dataset's annotator over the last
+:func:`mtlfd.sim.affordances.affordances`, and the primitives of the dataset's annotator over the last
 frames, with the clean action of an expert that watches (it does not drive). The annotator's centred
 window is cut at the current frame, since the future is not known yet. ``shuffle`` feeds the labels
 of a random earlier frame, at least :data:`SHUFFLE_LAG_S` back, from the frames this policy has seen
@@ -113,7 +113,7 @@ class InterventionPolicy:
         check_intervention(mode)
         if mode == "none":
             raise ValueError("intervention=none is the plain policy; wrap only gt, shuffle or zero")
-        from mtlfd.data.annotate import PrimitiveAnnotator
+        from mtlfd.data.annotators import PrimitiveAnnotator
         from mtlfd.eval.policy import ExpertPolicy
 
         self.policy, self.mode = policy, mode
@@ -143,7 +143,7 @@ class InterventionPolicy:
 
     def labels(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """The current frame's (1, ·) ``affordances``, ``affordance_mask``, ``primitives`` from the world."""
-        from mtlfd.sim.annotate import affordances
+        from mtlfd.sim.affordances import affordances
 
         world = self._env.world
         values, mask = affordances(world)

@@ -26,7 +26,7 @@ from gymnasium import spaces
 
 from mtlfd.names import COMMANDS
 from mtlfd.registries import SENSORS
-from mtlfd.sim.annotate import affordances
+from mtlfd.sim.affordances import affordances
 from mtlfd.sim.config import SimConfig, get_raster
 from mtlfd.sim.registration import ENV_IDS, register_envs
 from mtlfd.sim.world import World

@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from mtlfd.registries import EXPERTS
-from mtlfd.sim.annotate import stop_reason
+from mtlfd.sim.affordances import stop_reason
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.env import TownEnv
 from mtlfd.sim.noise import DartNoise

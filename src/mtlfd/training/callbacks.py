@@ -6,11 +6,15 @@ import logging
 import math
 import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
+import numpy as np
 import torch
+from lightning.pytorch.loggers import WandbLogger
 
+from mtlfd.eval.visualize import frame_info_from_output, render_frame, write_clip
 from mtlfd.training.loggers import ResumableCSVLogger
 
 log = logging.getLogger(__name__)
@@ -224,3 +228,92 @@ class StopOnNonFinite(pl.Callback):
         bad = [n for n, p in pl_module.named_parameters() if not bool(torch.isfinite(p.detach()).all())]
         if bad:
             self._stop(trainer, f"the weights {', '.join(bad[:3])} are not finite")
+
+
+class AttentionClipCallback(pl.Callback):
+    """Saves (and logs to wandb) a short overlay clip of the validation sequence at validation time.
+
+    The validation loader is not shuffled and holds contiguous held-out sequences, so its first
+    ``frames`` windows are consecutive frames: the clip shows the network's affordances, primitives,
+    controls and attention on a real stretch of driving, next to the expert's labels.
+
+    Args:
+        frames: windows per clip (the first ones of the validation loader).
+        every_n_epochs: write a clip every this many validation epochs.
+        fps: clip frame rate, Hz (the dataset's recording rate reads in real time).
+        dirpath: where clips go; default ``<trainer.log_dir or default_root_dir>/attention_clips``.
+        suffix: ``.gif`` or ``.mp4``.
+    """
+
+    def __init__(
+        self,
+        frames: int = 24,
+        every_n_epochs: int = 1,
+        fps: float = 6.0,
+        dirpath: str | None = None,
+        suffix: str = ".gif",
+    ) -> None:
+        if frames < 1 or every_n_epochs < 1 or suffix not in (".gif", ".mp4"):
+            raise ValueError(
+                f"AttentionClipCallback needs frames >= 1, every_n_epochs >= 1 and suffix .gif/.mp4, "
+                f"got frames={frames}, every_n_epochs={every_n_epochs}, suffix={suffix!r}"
+            )
+        self.frames, self.every_n_epochs, self.fps = frames, every_n_epochs, fps
+        self.dirpath, self.suffix = dirpath, suffix
+        self._rendered: list[np.ndarray] = []
+        self.last_clip: Path | None = None
+
+    def _active(self, trainer: pl.Trainer) -> bool:
+        return (
+            trainer.is_global_zero
+            and not trainer.sanity_checking
+            and trainer.current_epoch % self.every_n_epochs == 0
+            and len(self._rendered) < self.frames
+        )
+
+    def on_validation_epoch_start(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        self._rendered = []
+
+    @torch.no_grad()
+    def on_validation_batch_end(
+        self,
+        trainer: pl.Trainer,
+        pl_module: pl.LightningModule,
+        outputs: Any,
+        batch: Mapping[str, torch.Tensor],
+        batch_idx: int,
+        dataloader_idx: int = 0,
+    ) -> None:
+        """Renders the batch's first windows until the clip has ``frames`` frames."""
+        if not self._active(trainer):
+            return
+        n = min(self.frames - len(self._rendered), batch["frames"].shape[0])
+        output = pl_module(batch["frames"][:n], batch["speed"][:n], batch["command"][:n])
+        current = (batch["frames"][:n, -1].permute(0, 2, 3, 1).float().clamp(0, 1) * 255).byte().cpu().numpy()
+        for i in range(n):
+            info = frame_info_from_output(
+                current[i],
+                int(batch["command"][i]),
+                float(batch["speed"][i]),
+                output,
+                index=i,
+                expert_controls=batch["controls"][i].float().cpu().numpy(),
+                true_affordances=batch["affordances"][i].float().cpu().numpy(),
+                affordance_mask=batch["affordance_mask"][i].cpu().numpy(),
+            )
+            self._rendered.append(render_frame(info))
+
+    def on_validation_epoch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        """Writes the clip and hands it (and its first frame as an image) to every wandb logger."""
+        if not self._rendered or trainer.sanity_checking or not trainer.is_global_zero:
+            return
+        root = Path(self.dirpath or trainer.log_dir or trainer.default_root_dir)
+        folder = root if self.dirpath else root / "attention_clips"
+        name = f"epoch{trainer.current_epoch:03d}_step{trainer.global_step:06d}{self.suffix}"
+        self.last_clip = write_clip(self._rendered, folder / name, self.fps)
+        first, self._rendered = self._rendered[0], []
+        for logger in trainer.loggers:
+            if isinstance(logger, WandbLogger):
+                # the clip, and its first frame as a still (wandb's media panel shows stills per step)
+                logger.log_video("val/attention_clip", [str(self.last_clip)], step=trainer.global_step)
+                logger.log_image("val/attention_frame", [first], step=trainer.global_step)

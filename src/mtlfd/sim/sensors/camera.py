@@ -1,151 +1,53 @@
-"""The ego's sensors: a front pinhole camera and a heading-aligned bird's-eye view.
-
-Both draw one RGB frame from the static :class:`~mtlfd.sim.state.MapRaster` and a
-:class:`~mtlfd.sim.state.WorldSnapshot`, with OpenCV only (no GL, no pygame), so that thousands of
-frames per minute can be recorded on a CPU. Built by name from the ``SENSORS`` registry::
-
-    camera = SENSORS.build({"type": "front_camera", "width": 320, "height": 180})
-    rgb = camera.render(raster, snapshot)  # (180, 320, 3) uint8
-
-Frame: highway-env world metres, x right, y down, heading = atan2(dy, dx); the driver's right is
-``(-sin h, cos h)``. Heights (z) are metres above the ground. Images are RGB, row 0 at the top.
-
-What the camera draws: the ground from the raster's classes (:data:`CLASS_COLOURS`); each vehicle as
-a body plus a glass cabin (:data:`VEHICLE_PARTS`), each pedestrian as legs, torso and head
-(:data:`PEDESTRIAN_PARTS`), all scaled to the agent's length, width and height; each traffic light
-as a pole with a head whose lamps (red, yellow, green from the top; only the current state lit)
-sit on the face that points along ``TrafficLights.heading`` -- i.e. the heading is the direction
-the signal faces, towards the traffic it controls (the controlled lane's heading + pi).
-"""
+"""The front pinhole camera (``SENSORS["front_camera"]``): ground, agents as boxes, signal heads."""
 
 from __future__ import annotations
 
 import functools
 import math
-import weakref
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from mtlfd.registries import SENSORS
+from mtlfd.sim.sensors.common import (
+    CLASS_COLOURS,
+    DIM_LAMP,
+    FOG_START,
+    HEAD_BOTTOM,
+    HEAD_COLOUR,
+    HEAD_TOP,
+    HEAD_WIDTH,
+    LAMP_COLOURS,
+    LAMP_RADIUS,
+    NEAR_PLANE,
+    ONE,
+    POLE_COLOUR,
+    POLE_HEIGHT,
+    POLE_WIDTH,
+    SHIFT,
+    SKY_HORIZON,
+    SKY_TOP,
+    SUN,
+    SUPERSAMPLE,
+    SUPERSAMPLE_BEYOND_M,
+    axes,
+    check_positive,
+    coloured_raster,
+    ego_pose,
+    footprints,
+    raster_to_world,
+)
 from mtlfd.sim.state import (
-    CENTRE_LINE,
     GREEN,
-    LANE_MARKING,
     OFFROAD,
     RED,
-    ROAD,
-    SIDEWALK,
-    STOP_LINE,
     YELLOW,
     Agents,
     MapRaster,
     TrafficLights,
     WorldSnapshot,
 )
-
-#: RGB colour of each semantic class of the map raster.
-CLASS_COLOURS: dict[int, tuple[int, int, int]] = {
-    OFFROAD: (92, 124, 74),
-    ROAD: (62, 62, 66),
-    SIDEWALK: (168, 166, 158),
-    LANE_MARKING: (232, 232, 232),
-    CENTRE_LINE: (236, 190, 40),
-    STOP_LINE: (240, 240, 240),
-}
-SKY_TOP, SKY_HORIZON = (110, 156, 212), (196, 212, 228)
-EGO_COLOUR = (0, 230, 255)
-#: Lit lamp colour per traffic-light state, and the dim colour of an unlit lamp.
-LAMP_COLOURS = {RED: (255, 40, 30), YELLOW: (255, 200, 20), GREEN: (40, 230, 80)}
-DIM_LAMP = (45, 45, 45)
-#: Traffic-light geometry (m): a pole with a head of three lamps (red on top) on the face it points to.
-POLE_HEIGHT, POLE_WIDTH = 3.3, 0.15
-HEAD_BOTTOM, HEAD_TOP, HEAD_WIDTH = 2.3, 3.3, 0.4
-LAMP_RADIUS = 0.12
-POLE_COLOUR, HEAD_COLOUR = (120, 120, 124), (28, 28, 30)
-#: Objects closer than this to the camera plane (m) are clipped; the ground fades into haze
-#: from FOG_START (fraction of max_range) to max_range.
-NEAR_PLANE = 0.1
-FOG_START = 0.6
-#: Ground rows farther than this (m) are rendered SUPERSAMPLE times taller and averaged (anti-aliasing).
-SUPERSAMPLE_BEYOND_M = 7.0
-SUPERSAMPLE = 8
-#: Blur (m, Gaussian sigma) of the kerb and verge edges in the coloured raster.
-EDGE_SOFTNESS_M = 0.2
-#: Direction of sunlight in the ground plane, used to shade box sides (unit vector, world frame).
-SUN = np.array([0.6, -0.8])
-_SHIFT = 4  # fixed-point bits for sub-pixel polygons
-_ONE = 1 << _SHIFT
-
-
-# --------------------------------------------------------------------------------------- raster colours
-_colour_cache: dict[int, tuple[weakref.ref, np.ndarray]] = {}
-
-
-def coloured_raster(raster: MapRaster) -> np.ndarray:
-    """The (H, W, 3) uint8 RGB picture of ``raster``, computed once per raster and cached.
-
-    The cache holds a weak reference, so a dropped raster frees its picture.
-    """
-    entry = _colour_cache.get(id(raster))
-    if entry is not None and entry[0]() is raster:
-        return entry[1]
-    picture = _paint_classes(raster)
-    _colour_cache[id(raster)] = (weakref.ref(raster), picture)
-    weakref.finalize(raster, _colour_cache.pop, id(raster), None)
-    return picture
-
-
-def _paint_classes(raster: MapRaster) -> np.ndarray:
-    """Colours the classes; kerbs and verges are softened, painted lines stay crisp.
-
-    A camera a few metres from a kerb magnifies the raster's pixel staircase into visible teeth, so
-    the road / sidewalk / off-road colours are blurred by :data:`EDGE_SOFTNESS_M`; the thin lines
-    would wash out under the same blur and are drawn on top afterwards.
-    """
-    palette = np.zeros((256, 3), np.uint8)
-    palette[:] = CLASS_COLOURS[OFFROAD]
-    for cls, colour in CLASS_COLOURS.items():
-        palette[cls] = colour
-    surface = palette.copy()
-    surface[[LANE_MARKING, CENTRE_LINE, STOP_LINE]] = CLASS_COLOURS[ROAD]
-    picture = cv2.GaussianBlur(surface[raster.classes], (0, 0), EDGE_SOFTNESS_M / raster.resolution)
-    lines = np.isin(raster.classes, [LANE_MARKING, CENTRE_LINE, STOP_LINE])
-    picture[lines] = palette[raster.classes[lines]]
-    return picture
-
-
-def _raster_to_world(raster: MapRaster) -> np.ndarray:
-    """3x3 affine: raster pixel index (column, row), centre of the pixel -> world metres (x, y, 1)."""
-    res = raster.resolution
-    ox, oy = raster.origin
-    return np.array([[res, 0.0, ox + 0.5 * res], [0.0, res, oy + 0.5 * res], [0.0, 0.0, 1.0]])
-
-
-# ---------------------------------------------------------------------------------------- geometry
-def _axes(heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Forward and right unit vectors (..., 2) for ``heading`` (rad) in the y-down world frame."""
-    c, s = np.cos(heading), np.sin(heading)
-    return np.stack([c, s], -1), np.stack([-s, c], -1)
-
-
-def _footprints(
-    position: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray
-) -> np.ndarray:
-    """(N, 4, 2) ground corners of N rectangles: front-left, front-right, rear-right, rear-left (m)."""
-    forward, right = _axes(np.asarray(heading, float))
-    f = forward * (np.asarray(length, float)[:, None] / 2)
-    r = right * (np.asarray(width, float)[:, None] / 2)
-    p = np.asarray(position, float)
-    return np.stack([p + f - r, p + f + r, p - f + r, p - f - r], axis=1)
-
-
-def _ego_pose(snapshot: WorldSnapshot) -> tuple[np.ndarray, float]:
-    """The ego's position (2,) and heading (rad); a snapshot must hold exactly one ego."""
-    if len(snapshot.ego) != 1:
-        raise ValueError(f"a sensor needs exactly one ego vehicle in the snapshot, got {len(snapshot.ego)}")
-    return np.asarray(snapshot.ego.position[0], float), float(snapshot.ego.heading[0])
 
 
 @dataclass(frozen=True)
@@ -220,7 +122,7 @@ class _Boxes:
             f: np.array([getattr(p, f) for p in parts])
             for f in ("offset", "length", "width", "bottom", "top")
         }
-        forward, _ = _axes(heading)
+        forward, _ = axes(heading)
         mix = np.array([p.mix for p in parts])[None, :, None]
         tint = np.array([p.tint for p in parts], float)[None]
         colour = (1 - mix) * np.asarray(agents.color, float).reshape(n, 1, 3) + mix * tint
@@ -267,14 +169,6 @@ class _Boxes:
         return _Boxes(*(getattr(self, f)[index] for f in _Boxes.__dataclass_fields__))
 
 
-def _check_positive(integers: tuple[str, ...] = (), **values: float) -> None:
-    """Raises one ValueError naming the first setting that is not > 0 (or not whole, if in ``integers``)."""
-    for name, value in values.items():
-        if not value > 0 or (name in integers and int(value) != value):
-            kind = "a positive integer" if name in integers else "> 0"
-            raise ValueError(f"sensor setting '{name}' must be {kind}, got {value}")
-
-
 # ------------------------------------------------------------------------------------ front camera
 @SENSORS.register("front_camera")
 class FrontCamera:
@@ -308,7 +202,7 @@ class FrontCamera:
         pitch_deg: float = 8.0,
         max_range: float = 60.0,
     ) -> None:
-        _check_positive(
+        check_positive(
             ("width", "height"), width=width, height=height, mount_height=mount_height, max_range=max_range
         )
         if not 0 < fov_deg < 180:
@@ -341,8 +235,8 @@ class FrontCamera:
 
     def render(self, raster: MapRaster, snapshot: WorldSnapshot) -> np.ndarray:
         """Draws the view of the ego in ``snapshot`` over ``raster``: (H, W, 3) uint8 RGB."""
-        position, heading = _ego_pose(snapshot)
-        forward, right = _axes(np.float64(heading))
+        position, heading = ego_pose(snapshot)
+        forward, right = axes(np.float64(heading))
         eye = position + self.mount_forward * forward
         frame = self._background.copy()
         self._draw_ground(frame, raster, eye, forward, right)
@@ -360,8 +254,8 @@ class FrontCamera:
         The same projection the frames are drawn with, for overlays and checks; NaN for points behind
         the camera.
         """
-        position, heading = _ego_pose(snapshot)
-        forward, right = _axes(np.float64(heading))
+        position, heading = ego_pose(snapshot)
+        forward, right = axes(np.float64(heading))
         world_to_camera = self._world_to_camera(position + self.mount_forward * forward, forward, right)
         camera = np.asarray(points, float).reshape(-1, 3) @ world_to_camera[:, :3].T + world_to_camera[:, 3]
         uv = camera @ self._intrinsics.T
@@ -425,7 +319,7 @@ class FrontCamera:
         if top >= self.height:
             return
         ground = self._intrinsics @ self._world_to_camera(eye, forward, right)[:, [0, 1, 3]]  # z = 0
-        to_image = ground @ _raster_to_world(raster)  # raster pixel -> image (column, row, 1)
+        to_image = ground @ raster_to_world(raster)  # raster pixel -> image (column, row, 1)
         picture = coloured_raster(raster)
         if split > top:
             s = SUPERSAMPLE
@@ -471,7 +365,7 @@ class FrontCamera:
         if not len(order):
             return
         boxes = boxes.select(order)
-        feet = _footprints(boxes.position, boxes.heading, boxes.length, boxes.width)  # (N, 4, 2)
+        feet = footprints(boxes.position, boxes.heading, boxes.length, boxes.width)  # (N, 4, 2)
         n = len(order)
         corners = np.concatenate(
             [
@@ -502,7 +396,7 @@ class FrontCamera:
                 if crossing[i]:
                     self._fill_clipped(frame, faces[i, k], colours[i][k])
                 else:
-                    cv2.fillConvexPoly(frame, pixels[i, k], colours[i][k], cv2.LINE_AA, _SHIFT)
+                    cv2.fillConvexPoly(frame, pixels[i, k], colours[i][k], cv2.LINE_AA, SHIFT)
             if boxes.lamp[i] >= 0 and visible[i, 0]:
                 self._draw_lamps(frame, camera[i], int(boxes.lamp[i]))
 
@@ -510,13 +404,13 @@ class FrontCamera:
         """Fills a convex face (K, 3) in camera metres after clipping it at the near plane."""
         face = _clip_near(face, NEAR_PLANE)
         if len(face) >= 3:
-            cv2.fillConvexPoly(frame, self._project(face), colour, cv2.LINE_AA, _SHIFT)
+            cv2.fillConvexPoly(frame, self._project(face), colour, cv2.LINE_AA, SHIFT)
 
     def _project(self, points: np.ndarray) -> np.ndarray:
         """(..., 3) camera points (z > 0) -> (..., 2) int32 fixed-point pixel coordinates."""
         uv = points @ self._intrinsics.T
         uv = uv[..., :2] / uv[..., 2:3]
-        return np.round(np.clip(uv, -1e5, 1e5) * _ONE).astype(np.int32)
+        return np.round(np.clip(uv, -1e5, 1e5) * ONE).astype(np.int32)
 
     def _draw_lamps(self, frame: np.ndarray, head: np.ndarray, state: int) -> None:
         """Three lamps (red, yellow, green from the top) on the front face of a signal head (8, 3)."""
@@ -526,9 +420,9 @@ class FrontCamera:
             if centre[2] <= NEAR_PLANE:
                 continue
             ((u, v),) = self._project(centre[None])
-            radius = round(self.focal * LAMP_RADIUS / centre[2] * _ONE)
+            radius = round(self.focal * LAMP_RADIUS / centre[2] * ONE)
             colour = LAMP_COLOURS[lamp_state] if lamp_state == state else DIM_LAMP
-            cv2.circle(frame, (int(u), int(v)), max(radius, _ONE // 2), colour, -1, cv2.LINE_AA, _SHIFT)
+            cv2.circle(frame, (int(u), int(v)), max(radius, ONE // 2), colour, -1, cv2.LINE_AA, SHIFT)
 
 
 #: Corner indices (into bottom FL FR RR RL, top FL FR RR RL) of a box's faces: front, right, rear, left, top.
@@ -537,7 +431,7 @@ _FACES = np.array([[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7], [4, 5
 
 def _side_normals(heading: np.ndarray) -> np.ndarray:
     """(N, 4, 2) outward normals of the faces FL-FR (front), FR-RR (right), RR-RL (rear), RL-FL (left)."""
-    forward, right = _axes(heading)
+    forward, right = axes(heading)
     return np.stack([forward, right, -forward, -right], axis=1)
 
 
@@ -554,91 +448,3 @@ def _clip_near(polygon: np.ndarray, near: float) -> np.ndarray:
             t = (near - a[2]) / (b[2] - a[2])
             kept.append(a + t * (b - a))
     return np.array(kept).reshape(-1, 3)
-
-
-# ---------------------------------------------------------------------------------- bird's-eye view
-@SENSORS.register("bev")
-class BirdsEyeView:
-    """A top-down view that turns with the ego: ego heading up, the driver's right on the image right.
-
-    One ``cv2.warpAffine`` of the coloured raster, then every agent as a filled rotated rectangle
-    (its own colour; the ego in :data:`EGO_COLOUR`) and every signal as a dot of its state's colour.
-
-    Args:
-        size: image side in pixels (square).
-        metres: side of the viewed square (m).
-        ahead: how far the view centre lies ahead of the ego, as a fraction of ``metres`` (0 = ego
-            at the centre; 0.3 puts the ego 30 % of the view below the centre).
-    """
-
-    def __init__(self, size: int = 128, metres: float = 40.0, ahead: float = 0.3) -> None:
-        _check_positive(("size",), size=size, metres=metres)
-        if not -0.5 < ahead < 0.5:
-            raise ValueError(f"bev 'ahead' must be in (-0.5, 0.5) so the ego stays in view, got {ahead}")
-        self.size, self.metres, self.ahead = int(size), float(metres), float(ahead)
-        self.scale = self.size / self.metres  # px per m
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        """(H, W, 3) of the frames."""
-        return (self.size, self.size, 3)
-
-    def world_to_image(self, snapshot: WorldSnapshot) -> np.ndarray:
-        """2x3 affine: world metres (x, y, 1) -> image pixels (column, row) for this ego pose."""
-        position, heading = _ego_pose(snapshot)
-        forward, right = _axes(np.float64(heading))
-        centre = position + self.ahead * self.metres * forward
-        mid = (self.size - 1) / 2
-        rows = np.array([self.scale * right, -self.scale * forward])  # (2, 2)
-        return np.concatenate([rows, (np.array([mid, mid]) - rows @ centre)[:, None]], axis=1)
-
-    def render(self, raster: MapRaster, snapshot: WorldSnapshot) -> np.ndarray:
-        """Draws the top-down view around the ego in ``snapshot``: (size, size, 3) uint8 RGB."""
-        affine = self.world_to_image(snapshot)
-        frame = cv2.warpAffine(
-            coloured_raster(raster),
-            affine @ _raster_to_world(raster),
-            (self.size, self.size),
-            flags=cv2.INTER_LINEAR,  # nearest would drop 1-px lane lines when the view is coarser
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=CLASS_COLOURS[OFFROAD],
-        )
-        for agents in (snapshot.pedestrians, snapshot.vehicles):
-            self._draw_agents(frame, affine, agents, np.asarray(agents.color, np.uint8).reshape(-1, 3))
-        self._draw_lights(frame, affine, snapshot.lights)
-        ego_colours = np.broadcast_to(np.array(EGO_COLOUR, np.uint8), (len(snapshot.ego), 3))
-        self._draw_agents(frame, affine, snapshot.ego, ego_colours)
-        return frame
-
-    def _in_view(
-        self, affine: np.ndarray, position: np.ndarray, margin: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Image coordinates (N, 2) of ``position`` and which lie within ``margin`` px of the image."""
-        uv = np.asarray(position, float).reshape(-1, 2) @ affine[:, :2].T + affine[:, 2]
-        keep = np.all((uv > -margin) & (uv < self.size + margin), axis=1)
-        return uv, keep
-
-    def _draw_agents(
-        self, frame: np.ndarray, affine: np.ndarray, agents: Agents, colours: np.ndarray
-    ) -> None:
-        """Filled rotated rectangles for the agents in view."""
-        if not len(agents):
-            return
-        margin = self.scale * float(np.max(np.hypot(agents.length, agents.width)))
-        _, keep = self._in_view(affine, agents.position, margin)
-        index = np.flatnonzero(keep)
-        feet = _footprints(
-            agents.position[index], agents.heading[index], agents.length[index], agents.width[index]
-        )
-        pixels = np.round((feet @ affine[:, :2].T + affine[:, 2]) * _ONE).astype(np.int32)
-        for poly, colour in zip(pixels, colours[index], strict=True):
-            cv2.fillConvexPoly(frame, poly, tuple(int(c) for c in colour), cv2.LINE_AA, _SHIFT)
-
-    def _draw_lights(self, frame: np.ndarray, affine: np.ndarray, lights: TrafficLights) -> None:
-        """A dot in the state's colour at each signal in view."""
-        uv, keep = self._in_view(affine, lights.position, margin=2)
-        radius = max(round(0.6 * self.scale * _ONE), _ONE)
-        for (u, v), state in zip(
-            np.round(uv[keep] * _ONE).astype(int), np.asarray(lights.state)[keep], strict=True
-        ):
-            cv2.circle(frame, (int(u), int(v)), radius, LAMP_COLOURS[int(state)], -1, cv2.LINE_AA, _SHIFT)

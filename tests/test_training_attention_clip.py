@@ -10,8 +10,8 @@ import pytest
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from mtlfd.eval.visualize import AttentionClipCallback
 from mtlfd.names import AFFORDANCES, PRIMITIVES
+from mtlfd.training.callbacks import AttentionClipCallback
 from mtlfd.training.module import MTLfDModule
 
 H, W, T = 36, 64, 3

@@ -10,7 +10,7 @@ import pytest
 from mtlfd.data.schema import STOP_REASONS
 from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M
 from mtlfd.plugins import load_builtins
-from mtlfd.sim.annotate import affordances, stop_reason
+from mtlfd.sim.affordances import affordances, stop_reason
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.dynamics import EgoState
 from mtlfd.sim.world import World
