@@ -19,9 +19,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from mtlfd.cli.errors import checking, hydra_cli
+from mtlfd.plain import to_plain
 
 #: The keys evaluation reads (the rest, e.g. ``paths`` and ``hydra``, is never resolved here).
 KEYS = ("suite", "sim", "policy", "checkpoint", "export", "expert", "workers", "device", "precision", "video",
@@ -30,14 +31,8 @@ KEYS = ("suite", "sim", "policy", "checkpoint", "export", "expert", "workers", "
 
 
 def _plain(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
-    """The :data:`KEYS` of ``cfg`` as plain, resolved values."""
-    if not isinstance(cfg, DictConfig):
-        return dict(cfg)
-    return {
-        key: OmegaConf.to_container(cfg[key], resolve=True) if OmegaConf.is_config(cfg[key]) else cfg[key]
-        for key in KEYS
-        if key in cfg
-    }
+    """The :data:`KEYS` of ``cfg`` as plain, resolved values (the rest, e.g. ``hydra``, is never read)."""
+    return {key: to_plain(cfg[key]) for key in KEYS if key in cfg}
 
 
 def policy_spec(cfg: Mapping[str, Any]) -> Any:

@@ -28,6 +28,7 @@ import numpy as np
 from mtlfd.data import store
 from mtlfd.data.annotators import build_annotators
 from mtlfd.data.schema import ARRAYS
+from mtlfd.plain import to_plain
 
 #: Bumped when the generation procedure changes what an episode contains for a given seed.
 GENERATOR_VERSION: str = "1"
@@ -84,22 +85,6 @@ class Plan:
     def shard_frame_target(self) -> int | None:
         """Frames this shard must reach (its share of ``frames``, rounded up)."""
         return None if self.frames is None else math.ceil(self.frames / self.num_shards)
-
-
-def to_plain(cfg: Any) -> Any:
-    """An OmegaConf node (or anything mapping-like) as plain dicts/lists, for JSON and pickling."""
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-
-        if isinstance(cfg, DictConfig | ListConfig):
-            return OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover - omegaconf is a dependency
-        pass
-    if isinstance(cfg, Mapping):
-        return {str(k): to_plain(v) for k, v in cfg.items()}
-    if isinstance(cfg, list | tuple):
-        return [to_plain(v) for v in cfg]
-    return cfg
 
 
 def resolve_sim_config(sim_cfg: Mapping[str, Any]) -> dict[str, Any]:

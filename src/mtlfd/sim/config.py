@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from mtlfd.plain import to_plain
 from mtlfd.registries import EXPERTS, SENSORS, TOWNS
 from mtlfd.sim.noise import NoiseParams
 from mtlfd.sim.pedestrians import PedestrianParams, SidewalkGraph, build_sidewalk_graph
@@ -74,7 +75,7 @@ class SimConfig:
         Raises:
             ValueError: with one sentence naming the first problem found.
         """
-        raw = _plain(cfg or {})
+        raw = to_plain(cfg or {})
         fields = {f.name for f in dataclasses.fields(SimConfig)}
         unknown = set(raw) - fields
         if unknown:
@@ -150,15 +151,6 @@ def _vehicle_capacity(town: Town) -> int:
     """NPCs that fit at spawn: one per 24 m of usable road lane (half the spawn packing)."""
     usable = (town.length[town.road_lane_ids] - 20.0).clip(min=0.0)
     return int((usable // 12.0).sum()) // 2
-
-
-def _plain(value: Any) -> Any:
-    """OmegaConf / nested mappings and sequences -> plain dicts, lists and scalars."""
-    if hasattr(value, "items"):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple) or type(value).__name__ == "ListConfig":
-        return [_plain(v) for v in value]
-    return value
 
 
 def _dataclass_from(cls: type, values: Any, key: str) -> Any:

@@ -7,13 +7,14 @@ rebuilt by :meth:`MTLfDModule.load_from_checkpoint` without Hydra or any pickled
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import lightning.pytorch as pl
 import torch
 
 from mtlfd.models import build_network
+from mtlfd.plain import to_plain
 from mtlfd.training.losses import LossWeights, build_weights, l2_parameters, mtlfd_loss
 from mtlfd.training.metrics import Figure3Metrics
 
@@ -21,15 +22,6 @@ from mtlfd.training.metrics import Figure3Metrics
 SCHEDULES = ("none", "step", "cosine")
 #: The speed head added to the model config when ``aux.speed > 0`` and ``model.heads.speed`` is unset.
 SPEED_HEAD: dict[str, Any] = {"type": "mlp", "hidden": [256], "dropout": 0.0}
-
-
-def to_plain(value: Any) -> Any:
-    """Deep-copies mappings and sequences (e.g. OmegaConf nodes) into dicts, lists and scalars."""
-    if isinstance(value, Mapping):
-        return {str(k): to_plain(v) for k, v in value.items()}
-    if isinstance(value, Sequence) and not isinstance(value, str | bytes):
-        return [to_plain(v) for v in value]
-    return value
 
 
 def check_optim_config(optim: Mapping[str, Any]) -> None:

@@ -16,12 +16,13 @@ from typing import Any
 
 import hydra
 import lightning.pytorch as pl
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from mtlfd.models.mtlfd import check_model_config
+from mtlfd.plain import to_plain
 from mtlfd.plugins import load_builtins, load_plugins
 from mtlfd.training.losses import build_weights
-from mtlfd.training.module import MTLfDModule, check_optim_config, resolve_heads, to_plain
+from mtlfd.training.module import MTLfDModule, check_optim_config, resolve_heads
 
 log = logging.getLogger(__name__)
 
@@ -34,12 +35,6 @@ def load_components() -> None:
     simulator registries, so highway-env is not imported here (data generation imports it itself)."""
     load_builtins("models")
     load_plugins()
-
-
-def _plain(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
-    if isinstance(cfg, DictConfig):
-        return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
-    return to_plain(cfg)
 
 
 def resolve_checkpoint(ckpt_path: str | None, output_dir: Path) -> str | None:
@@ -83,7 +78,7 @@ def validate_config(cfg: Mapping[str, Any] | DictConfig, with_data: bool = True)
     ``FileNotFoundError`` for a missing dataset (generation disabled) or resume checkpoint.
     """
     load_components()
-    plain = _plain(cfg)
+    plain = to_plain(cfg)
     check_model_config(plain["model"])
     resolve_heads(plain["model"], build_weights(plain["aux"]))  # aux.speed vs model.heads.speed
     check_optim_config(plain.get("optim") or {})
