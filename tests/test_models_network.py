@@ -234,6 +234,24 @@ def test_local_weights_inflate_the_rgb_stem(tmp_path) -> None:
         ResNetEncoder(18, 18, weights_path=str(tmp_path / "missing.pth"))
 
 
+def test_weights_that_do_not_fit_are_named_not_silently_skipped(tmp_path) -> None:
+    state = ResNetEncoder(18, in_channels=3).net.state_dict()
+    partial = tmp_path / "partial.pth"
+    torch.save({k: v for k, v in state.items() if not k.startswith("layer4.")}, partial)
+    with pytest.raises(
+        ValueError, match=r"partial.pth does not fit a ResNet-18 encoder: \d+ missing \(e.g. 'layer4"
+    ):
+        ResNetEncoder(18, 18, weights_path=str(partial))
+    deeper = tmp_path / "resnet34.pth"
+    torch.save(ResNetEncoder(34, in_channels=3).net.state_dict(), deeper)
+    with pytest.raises(ValueError, match=r"resnet34.pth does not fit a ResNet-18 encoder: .*unexpected"):
+        ResNetEncoder(18, 18, weights_path=str(deeper))
+    wider = tmp_path / "resnet50.pth"
+    torch.save(ResNetEncoder(50, in_channels=3).net.state_dict(), wider)
+    with pytest.raises(ValueError, match=r"of another shape"):
+        ResNetEncoder(18, 18, weights_path=str(wider))
+
+
 def test_channels_last_gives_the_same_outputs() -> None:
     torch.manual_seed(0)
     net = build_network(_cfg()).eval()

@@ -47,6 +47,7 @@ class ResNetEncoder(nn.Module):
         if depth not in _ARCHS:
             raise ValueError(f"resnet depth must be one of {sorted(_ARCHS)}, got {depth}")
         net = _ARCHS[depth](weights=None)
+        self.depth = depth
         net.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
         self.out_dim: int = net.fc.in_features
         self.spatial_dim: int = self.out_dim  # layer4 channels: 512 (18, 34) or 2048 (50)
@@ -61,6 +62,8 @@ class ResNetEncoder(nn.Module):
 
         Raises:
             FileNotFoundError: when ``path`` does not exist (nothing is downloaded).
+            ValueError: when the file does not fit this encoder: missing or unexpected entries, or
+                entries of another shape (e.g. another depth's weights), naming the file and examples.
         """
         path = Path(path)
         if not path.is_file():
@@ -71,7 +74,25 @@ class ResNetEncoder(nn.Module):
         state = {k: v for k, v in state.items() if not k.startswith("fc.")}
         if state["conv1.weight"].shape[1] != self.in_channels:
             state["conv1.weight"] = inflate_stem(state["conv1.weight"], self.in_channels)
-        self.net.load_state_dict(state, strict=False)
+        own = self.net.state_dict()
+        missing = sorted(set(own) - set(state))
+        unexpected = sorted(set(state) - set(own))
+        reshaped = sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
+        if missing or unexpected or reshaped:
+            problems = [
+                f"{len(keys)} {what} (e.g. '{keys[0]}')"
+                for keys, what in (
+                    (missing, "missing"),
+                    (unexpected, "unexpected"),
+                    (reshaped, "of another shape"),
+                )
+                if keys
+            ]
+            raise ValueError(
+                f"encoder weights_path {path} does not fit a ResNet-{self.depth} encoder: "
+                f"{', '.join(problems)} entries; is it a torchvision resnet{self.depth} state_dict?"
+            )
+        self.net.load_state_dict(state)
 
     def forward_spatial(self, x: torch.Tensor) -> torch.Tensor:
         """(B, in_channels, H, W) -> (B, spatial_dim, H/32, W/32): layer4's map, before pooling."""
