@@ -118,7 +118,7 @@ def module_for(encoder: str, channels_last: bool, compile_: bool, history: int, 
     model = {"history": history, "encoder": {"type": encoder}, "fusion": {"type": "attention"},
              "feature_dim": 512, "channels_last": channels_last, "compile": compile_}  # fmt: skip
     spec = {"history": history, "height": size[0], "width": size[1], "camera": {}}
-    return MTLfDModule(model, {"type": "full"}, {"lr": 3e-4}, spec)
+    return MTLfDModule(model, {"type": "full"}, {"_target_": "torch.optim.Adam", "lr": 3e-4}, None, spec)
 
 
 def pipeline_row(dm: DemoDataModule, variant: Sequence[Any], args: argparse.Namespace, sync) -> dict:

@@ -134,7 +134,7 @@ def measure(encoder: str, precision: str, size: tuple[int, int], args: argparse.
     """Median ms/step (CPU and wall) of both loops over ``args.rounds`` rounds, alternating the order."""
     torch.manual_seed(0)
     model = {"history": 6, "encoder": {"type": encoder}, "fusion": {"type": "attention"}}
-    module = MTLfDModule(model, {"type": "full"}, {"lr": 3e-4, "scheduler": {"type": "none"}})
+    module = MTLfDModule(model, {"type": "full"}, {"_target_": "torch.optim.Adam", "lr": 3e-4})
     loader = DataLoader(_SameBatch(make_batch(args.batch, 6, *size), args.steps), batch_size=None)
     pl_precision = "bf16-mixed" if precision == "bf16" else "32-true"
     times: dict[str, list[tuple[float, float]]] = {"hand": [], "lightning": []}

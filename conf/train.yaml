@@ -10,6 +10,8 @@ defaults:
   - encoder: resnet50
   - fusion: attention
   - aux: full
+  - optimizer: adam  # _target_ groups (infrastructure): conf/optimizer/, conf/scheduler/
+  - scheduler: step
   - trainer: default
   - logger: csv
   - callbacks: default
@@ -42,12 +44,3 @@ model:
     primitives: {type: mlp, hidden: [256], dropout: 0.0}
     controls: {type: control, hidden: [256], dropout: 0.0}
 
-optim:
-  lr: 3.0e-4  # the paper's Adam learning rate
-  betas: [0.9, 0.999]
-  weight_decay: 0.0  # the L2 term is in the loss (aux.gamma), as in eq. 3
-  scheduler:  # the paper: "learning rate decay"; none | step | cosine, counted in optimizer steps
-    type: step
-    step_size: 10000
-    gamma: 0.5
-    min_lr_ratio: 0.01  # cosine only: final lr = lr * min_lr_ratio

@@ -81,7 +81,7 @@ CASES: tuple[Case, ...] = (
         "data.batch_size=0",
         data=("data.path={work}/not_yet", "data=tiny"),
     ),
-    _train("train_lr", "negative learning rate", "optim.lr must be > 0", "optim.lr=-1"),
+    _train("train_lr", "negative learning rate", "optimizer.lr must be > 0", "optimizer.lr=-1"),
     _train("train_encoder", "unknown encoder option", "Could not find 'encoder/nope'", "encoder=nope"),
     _train(
         "train_fusion_key",

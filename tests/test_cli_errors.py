@@ -73,7 +73,7 @@ def test_hydra_option_lists_become_one_line() -> None:
 def test_train_debug_flag_prints_the_traceback(tmp_path) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     env.pop("HYDRA_FULL_ERROR", None)
-    run = subprocess.run([sys.executable, "train.py", "optim.lr=-1", "--debug", f"hydra.run.dir={tmp_path}"],
-                         capture_output=True, text=True, cwd=REPO_ROOT, env=env, timeout=120)  # fmt: skip
+    args = [sys.executable, "train.py", "optimizer.lr=-1", "--debug", f"hydra.run.dir={tmp_path}"]
+    run = subprocess.run(args, capture_output=True, text=True, cwd=REPO_ROOT, env=env, timeout=120)
     assert run.returncode == 1 and "Traceback (most recent call last)" in run.stderr
-    assert "optim.lr must be > 0, got -1" in run.stderr.splitlines()[-1]
+    assert "optimizer.lr must be > 0, got -1" in run.stderr.splitlines()[-1]

@@ -43,7 +43,14 @@ def test_defaults_are_the_paper_model(hydra_ctx) -> None:
         "type": "full", "alpha": 0.1, "beta": 0.2, "gamma": 1e-5, "presence": 0.1, "speed": 0.0, "l2": "all"
     }  # fmt: skip
     assert cfg["model"]["history"] == cfg["data"]["history"] == 6
-    assert cfg["optim"]["lr"] == 3e-4
+    assert cfg["optimizer"] == {
+        "_target_": "torch.optim.Adam", "lr": 3e-4, "betas": [0.9, 0.999], "weight_decay": 0.0
+    }  # fmt: skip
+    assert cfg["scheduler"] == {
+        "_target_": "torch.optim.lr_scheduler.StepLR",
+        "step_size": 10000,
+        "gamma": 0.5,
+    }
 
 
 def test_every_option_of_every_group_composes_and_validates(hydra_ctx) -> None:
@@ -87,7 +94,7 @@ def test_unknown_group_option_lists_the_valid_ones(hydra_ctx) -> None:
         (["fusion.type=nope"], "unknown fusion 'nope'; valid names: attention, concat"),
         (["aux.alpha=-0.1"], "loss weight alpha=-0.1 must be >= 0"),
         (["data.history=4", "encoder.in_channels=18"], "in_channels=18 does not match history=4"),
-        (["optim.lr=0"], "optim.lr must be > 0"),
+        (["optimizer.lr=0"], "optimizer.lr must be > 0"),
         (["model.history=4"], "model.history=4 does not match data.history=6"),
     ],
 )

@@ -35,7 +35,8 @@ def _fit(
     module = MTLfDModule(
         model or MODEL,
         loss or {"type": "full"},
-        {"lr": 1e-3, "scheduler": scheduler or {"type": "none"}},
+        {"_target_": "torch.optim.Adam", "lr": 1e-3},
+        scheduler,
         {"history": 6, "height": 36, "width": 64, "camera": {"fov_deg": 100.0}},
     )
     trainer = pl.Trainer(
@@ -78,7 +79,10 @@ def test_bf16_mixed_trains_on_cpu(tmp_path) -> None:
 
 @pytest.mark.parametrize(
     ("scheduler", "ratio"),
-    [({"type": "step", "step_size": 2, "gamma": 0.5}, 0.25), ({"type": "cosine", "min_lr_ratio": 0.1}, 0.1)],
+    [
+        ({"_target_": "torch.optim.lr_scheduler.StepLR", "step_size": 2, "gamma": 0.5}, 0.25),
+        ({"_target_": "torch.optim.lr_scheduler.CosineAnnealingLR", "T_max": 4, "eta_min": 1e-4}, 0.1),
+    ],
 )
 def test_lr_decays_per_step(tmp_path, scheduler: dict, ratio: float) -> None:
     trainer = _fit(tmp_path, scheduler=scheduler)
@@ -87,10 +91,23 @@ def test_lr_decays_per_step(tmp_path, scheduler: dict, ratio: float) -> None:
 
 
 def test_bad_optim_config_fails_before_building() -> None:
+    adam = {"_target_": "torch.optim.Adam", "lr": 1e-3}
     with pytest.raises(
-        ValueError, match=r"unknown optim\.scheduler\.type 'linear'; valid names: none, step, cosine"
+        ValueError, match=r"scheduler._target_ 'torch.optim.lr_scheduler.Linear' is not a .*LRScheduler class"
     ):
-        MTLfDModule(MODEL, {"type": "full"}, {"scheduler": {"type": "linear"}})
+        MTLfDModule(MODEL, {"type": "full"}, adam, {"_target_": "torch.optim.lr_scheduler.Linear"})
+    with pytest.raises(ValueError, match=r"optimizer._target_ 'torch.nn.Linear' is not a torch.optim"):
+        MTLfDModule(MODEL, {"type": "full"}, {"_target_": "torch.nn.Linear"})
+    with pytest.raises(ValueError, match=r"optimizer\.lr must be > 0, got -1"):
+        MTLfDModule(MODEL, {"type": "full"}, {**adam, "lr": -1})
+
+
+def test_the_optimizer_group_builds_any_torch_optimizer(tmp_path) -> None:
+    sgd = {"_target_": "torch.optim.SGD", "lr": 0.05, "momentum": 0.9}
+    module = MTLfDModule(MODEL, {"type": "full"}, sgd)
+    configured = module.configure_optimizers()
+    assert type(configured["optimizer"]) is torch.optim.SGD and "lr_scheduler" not in configured
+    assert configured["optimizer"].param_groups[0]["momentum"] == 0.9
 
 
 def test_figure3_metrics_on_known_values() -> None:

@@ -23,7 +23,7 @@ MODEL = {"history": 2, "encoder": {"type": "small_cnn", "channels": [8, 8, 8, 8,
 
 
 def _module() -> MTLfDModule:
-    return MTLfDModule(MODEL, {"type": "full"}, {"lr": 1e-3, "scheduler": {"type": "none"}},
+    return MTLfDModule(MODEL, {"type": "full"}, {"_target_": "torch.optim.Adam", "lr": 1e-3}, None,
                        {"history": 2, "height": 36, "width": 64})  # fmt: skip
 
 

@@ -22,7 +22,7 @@ trainer:
   max_steps: 20000
   val_check_interval: 1000
   enable_progress_bar: false
-optim:
-  scheduler: {type: step, step_size: 10000, gamma: 0.5}
+scheduler:  # conf/scheduler/step.yaml
+  step_size: 10000
 model:
   channels_last: true

@@ -10,9 +10,8 @@ defaults:
 data:
   batch_size: 64
   history: 6
-optim:
-  lr: 3.0e-4
-  scheduler: {type: step, step_size: 25000, gamma: 0.5}
+scheduler:  # conf/scheduler/step.yaml
+  step_size: 25000
 trainer:
   max_steps: 100000
   val_check_interval: 2000

@@ -184,7 +184,7 @@ class StopOnNonFinite(pl.Callback):
         raise NonFiniteError(
             f"training stopped at step {trainer.global_step}: {what} on the batch of "
             f"{batch_frames(self._batch)}; no checkpoint was written from this state "
-            "(lower optim.lr, or check the data with mtlfd-dataset verify)"
+            "(lower optimizer.lr, or check the data with mtlfd-dataset verify)"
         )
 
     def on_before_backward(

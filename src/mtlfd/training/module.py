@@ -1,8 +1,9 @@
 """``MTLfDModule``: the LightningModule that trains the MT-LfD network with eq. 3.
 
-It is built from plain mappings only (``model``, ``loss``, ``optim``, ``data_spec``), which are what
-``save_hyperparameters`` stores, so a checkpoint is read by ``torch.load(weights_only=True)`` and
-rebuilt by :meth:`MTLfDModule.load_from_checkpoint` without Hydra or any pickled code.
+It is built from plain mappings only (``model``, ``loss``, ``optimizer``, ``scheduler``,
+``data_spec``), which are what ``save_hyperparameters`` stores, so a checkpoint is read by
+``torch.load(weights_only=True)`` and rebuilt by :meth:`MTLfDModule.load_from_checkpoint` without
+Hydra or any pickled code.
 """
 
 from __future__ import annotations
@@ -18,19 +19,34 @@ from mtlfd.plain import to_plain
 from mtlfd.training.losses import LossWeights, build_weights, l2_parameters, mtlfd_loss
 from mtlfd.training.metrics import Figure3Metrics
 
-#: Learning-rate schedules (``optim.scheduler.type``); all step per optimizer step.
-SCHEDULES = ("none", "step", "cosine")
+#: The optimizer when none is given: the paper's Adam (``conf/optimizer/adam.yaml``).
+DEFAULT_OPTIMIZER: dict[str, Any] = {"_target_": "torch.optim.Adam", "lr": 3e-4}
 #: The speed head added to the model config when ``aux.speed > 0`` and ``model.heads.speed`` is unset.
 SPEED_HEAD: dict[str, Any] = {"type": "mlp", "hidden": [256], "dropout": 0.0}
 
 
-def check_optim_config(optim: Mapping[str, Any]) -> None:
-    """Raises ValueError (one sentence) for a non-positive lr or an unknown schedule."""
-    if not float(optim.get("lr", 3e-4)) > 0:
-        raise ValueError(f"optim.lr must be > 0, got {optim.get('lr')}")
-    kind = (optim.get("scheduler") or {}).get("type", "none")
-    if kind not in SCHEDULES:
-        raise ValueError(f"unknown optim.scheduler.type '{kind}'; valid names: {', '.join(SCHEDULES)}")
+def _target_class(cfg: Mapping[str, Any], key: str, base: type) -> type:
+    """The class ``cfg['_target_']`` names, checked to be a ``base`` (else one sentence naming ``key``)."""
+    from hydra.utils import get_class
+
+    target = cfg.get("_target_")
+    try:
+        cls = get_class(str(target))
+    except Exception:  # hydra wraps the import error; the sentence below says what matters
+        cls = None
+    if not (isinstance(cls, type) and issubclass(cls, base)):
+        raise ValueError(f"{key}._target_ '{target}' is not a {base.__module__}.{base.__name__} class")
+    return cls
+
+
+def check_optim_config(optimizer: Mapping[str, Any], scheduler: Mapping[str, Any] | None) -> None:
+    """Raises ValueError (one sentence) for an optimizer or scheduler ``_target_`` that is not one, or
+    a learning rate that is not > 0."""
+    _target_class(optimizer, "optimizer", torch.optim.Optimizer)
+    if not float(optimizer.get("lr", 1e-3)) > 0:
+        raise ValueError(f"optimizer.lr must be > 0, got {optimizer.get('lr')}")
+    if scheduler:
+        _target_class(scheduler, "scheduler", torch.optim.lr_scheduler.LRScheduler)
 
 
 def resolve_heads(model: Mapping[str, Any], weights: LossWeights) -> dict[str, Any]:
@@ -65,8 +81,10 @@ class MTLfDModule(pl.LightningModule):
             to NHWC and ``compile`` wraps the network's forward in ``torch.compile`` (training speed only).
         loss: loss-weight preset, ``{"type": "full" | "none" | ..., alpha?, beta?, gamma?, presence?,
             speed?, l2?}`` (:mod:`mtlfd.training.losses`).
-        optim: ``lr`` (default 3e-4, the paper's), ``betas``, ``weight_decay``, ``scheduler``
-            (``{"type": "none" | "step" | "cosine", step_size, gamma, min_lr_ratio}``, in optimizer steps).
+        optimizer: a ``torch.optim`` class as ``{"_target_": ..., **kwargs}`` (``conf/optimizer/``;
+            default :data:`DEFAULT_OPTIMIZER`).
+        scheduler: a ``torch.optim.lr_scheduler`` class as ``{"_target_": ..., **kwargs}``
+            (``conf/scheduler/``), stepped every optimizer step; ``None`` or ``{}``: a constant lr.
         data_spec: what the data looked like (history, height, width, camera config) — kept for policies.
     """
 
@@ -74,7 +92,8 @@ class MTLfDModule(pl.LightningModule):
         self,
         model: Mapping[str, Any],
         loss: Mapping[str, Any],
-        optim: Mapping[str, Any] | None = None,
+        optimizer: Mapping[str, Any] | None = None,
+        scheduler: Mapping[str, Any] | None = None,
         data_spec: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -82,10 +101,11 @@ class MTLfDModule(pl.LightningModule):
         plain = {
             "model": resolve_heads(model, weights),
             "loss": to_plain(loss),
-            "optim": to_plain(optim or {}),
+            "optimizer": to_plain(optimizer or DEFAULT_OPTIMIZER),
+            "scheduler": to_plain(scheduler or {}),
             "data_spec": to_plain(data_spec or {}),
         }
-        check_optim_config(plain["optim"])
+        check_optim_config(plain["optimizer"], plain["scheduler"])
         self.save_hyperparameters(plain)
         self.weights = weights
         self.net = build_network(plain["model"])
@@ -145,23 +165,11 @@ class MTLfDModule(pl.LightningModule):
         self.val_metrics.reset()
 
     def configure_optimizers(self) -> dict[str, Any]:
-        """Adam (lr 3e-4 by default) with the configured per-step decay."""
-        optim = self.hparams["optim"]
-        optimizer = torch.optim.Adam(
-            self.parameters(),
-            lr=float(optim.get("lr", 3e-4)),
-            betas=tuple(optim.get("betas", (0.9, 0.999))),
-            weight_decay=float(optim.get("weight_decay", 0.0)),
-        )
-        sched = optim.get("scheduler") or {"type": "none"}
-        if sched["type"] == "none":
+        """The configured optimizer (Adam, lr 3e-4 by default) and scheduler, stepped per optimizer step."""
+        from hydra.utils import instantiate
+
+        optimizer = instantiate(self.hparams["optimizer"], params=self.parameters(), _convert_="all")
+        if not self.hparams["scheduler"]:
             return {"optimizer": optimizer}
-        if sched["type"] == "step":
-            scheduler = torch.optim.lr_scheduler.StepLR(
-                optimizer, step_size=int(sched.get("step_size", 10_000)), gamma=float(sched.get("gamma", 0.5))
-            )
-        else:
-            total = max(1, int(self.trainer.estimated_stepping_batches))
-            floor = float(sched.get("min_lr_ratio", 0.01)) * float(optim.get("lr", 3e-4))
-            scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total, eta_min=floor)
+        scheduler = instantiate(self.hparams["scheduler"], optimizer=optimizer, _convert_="all")
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -22,7 +22,7 @@ from mtlfd.models.mtlfd import check_model_config
 from mtlfd.plain import to_plain
 from mtlfd.plugins import load_builtins, load_plugins
 from mtlfd.training.losses import build_weights
-from mtlfd.training.module import MTLfDModule, check_optim_config, resolve_heads
+from mtlfd.training.module import DEFAULT_OPTIMIZER, MTLfDModule, check_optim_config, resolve_heads
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +81,7 @@ def validate_config(cfg: Mapping[str, Any] | DictConfig, with_data: bool = True)
     plain = to_plain(cfg)
     check_model_config(plain["model"])
     resolve_heads(plain["model"], build_weights(plain["aux"]))  # aux.speed vs model.heads.speed
-    check_optim_config(plain.get("optim") or {})
+    check_optim_config(plain.get("optimizer") or DEFAULT_OPTIMIZER, plain.get("scheduler"))
     data_history = (plain.get("data") or {}).get("history")
     if data_history is not None and int(data_history) != int(plain["model"]["history"]):
         raise ValueError(
@@ -154,8 +154,8 @@ def train(
     """Trains one model as configured and writes ``<paths.output_dir>/summary.json``.
 
     Args:
-        cfg: a composed ``conf/train.yaml`` (``model``, ``aux``, ``optim``, ``data``, ``sim``,
-            ``trainer``, ``callbacks``, ``logger``, ``paths.output_dir``, ``seed``, ``ckpt_path``).
+        cfg: a composed ``conf/train.yaml`` (``model``, ``aux``, ``optimizer``, ``scheduler``, ``data``,
+            ``sim``, ``trainer``, ``callbacks``, ``logger``, ``paths.output_dir``, ``seed``, ``ckpt_path``).
         datamodule: use this instead of building one from ``cfg.data`` (tests, notebooks).
 
     Returns:
@@ -172,7 +172,13 @@ def train(
         plain["trainer"], callbacks=_instantiate_all(plain.get("callbacks")), logger=loggers or False
     )
     dm = datamodule or build_datamodule(plain["data"], plain.get("sim") or {})
-    module = MTLfDModule(plain["model"], plain["aux"], plain.get("optim"), dict(getattr(dm, "data_spec", {})))
+    module = MTLfDModule(
+        plain["model"],
+        plain["aux"],
+        plain.get("optimizer"),
+        plain.get("scheduler"),
+        dict(getattr(dm, "data_spec", {})),
+    )
     if plain.get("init_weights") and not resolve_checkpoint(plain.get("ckpt_path"), output_dir):
         load_initial_weights(module, plain["init_weights"])
     trainer.fit(module, datamodule=dm, ckpt_path=resolve_checkpoint(plain.get("ckpt_path"), output_dir))

@@ -1,0 +1,2 @@
+# A constant learning rate (no _target_: no scheduler is built).
+{}
