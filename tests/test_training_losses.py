@@ -62,10 +62,12 @@ def test_total_is_the_weighted_sum_of_the_terms() -> None:
         expected = expected + w.presence * t["presence"]
         torch.testing.assert_close(t["loss"], expected)
         assert "speed" not in t  # no speed head in this network
-    none = mtlfd_loss(out, batch, build_weights("none"), net.parameters())
+    # with alpha = beta = 0 (and no L2 term, which alone would give every parameter a gradient) the
+    # auxiliary heads' last layers get gradient only through the control path
+    none = mtlfd_loss(out, batch, build_weights({"type": "none", "gamma": 0.0}), net.parameters())
     none["loss"].backward()
-    # with alpha = beta = 0 the auxiliary heads' last layers get gradient only through the control path
-    assert net.affordance_head.net[-1].weight.grad is not None
+    for head in (net.affordance_head, net.primitive_head):
+        assert float(head.net[-1].weight.grad.abs().sum()) > 0
 
 
 def test_zero_weights_remove_the_auxiliary_gradients() -> None:
