@@ -81,6 +81,7 @@ def _checkout_copy(dest: Path) -> Path:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # builds two wheels and a virtual environment: minutes on a busy machine
 def test_wheel_installs_and_trains(tmp_path: Path) -> None:
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
     src = _checkout_copy(tmp_path / "src")
