@@ -65,3 +65,21 @@ def test_conftest_restores_registries_between_tests(tmp_path: Path) -> None:
     )  # fmt: skip
     assert run.returncode == 0, run.stdout[-2000:]
     assert "2 passed" in run.stdout
+
+
+def test_an_option_the_component_does_not_take_is_one_sentence_listing_its_options() -> None:
+    reg: Registry = Registry("widget")
+
+    @reg.register("box")
+    class Box:
+        def __init__(self, side: int = 1, *, colour: str = "red") -> None:
+            self.side, self.colour = side, colour
+
+    @reg.register("open")
+    def open_factory(**options: object) -> dict:  # takes anything: not checked
+        return options
+
+    assert reg.build({"type": "box", "side": 2, "colour": "blue"}).colour == "blue"
+    with pytest.raises(ValueError, match=r"^widget 'box' has no option 'size'; its options: side, colour$"):
+        reg.build({"type": "box", "size": 2})
+    assert reg.build({"type": "open", "anything": 1}) == {"anything": 1}

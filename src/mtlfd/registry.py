@@ -82,7 +82,25 @@ class Registry(Generic[T]):
         if "type" not in cfg:
             raise RegistryError(f"{self.kind} config has no 'type'; valid names: {', '.join(self.names())}")
         factory: Callable[..., Any] = self.get(cfg["type"])  # type: ignore[assignment]
+        self._check_options(str(cfg["type"]), factory, kwargs)
         return factory(**kwargs, **extra)
+
+    def _check_options(self, name: str, factory: Callable[..., Any], options: Mapping[str, Any]) -> None:
+        """Raises one ValueError for an option ``factory`` does not take, listing those it does.
+
+        A factory that takes ``**kwargs``, or whose signature cannot be read, is not checked.
+        """
+        try:
+            parameters = inspect.signature(factory).parameters.values()
+        except (TypeError, ValueError):
+            return
+        if any(p.kind is p.VAR_KEYWORD for p in parameters):
+            return
+        known = [p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        unknown = sorted(set(options) - set(known))
+        if unknown:
+            options = ", ".join(known) or "none"
+            raise ValueError(f"{self.kind} '{name}' has no option '{unknown[0]}'; its options: {options}")
 
     def names(self) -> list[str]:
         """The registered names, sorted."""

@@ -5,15 +5,23 @@ as in the paper. Keys: arrows or WASD; steering ramps towards full lock at ``ste
 while a key is held and re-centres at ``centre_rate`` when released (a keyboard has no analogue
 wheel); up/W = full throttle, down/S = full brake. A connected gamepad overrides the keys: left stick
 x = steer, right trigger = throttle, left trigger = brake.
+
+The window shows what the dataset records: the ego's front camera (``sim.sensors.rgb``), scaled up,
+with the speed and the route command; each call waits until 1 / ``record_hz`` seconds have passed
+since the last, so the person drives in real time and every recorded frame is one decision::
+
+    mtlfd-generate sim=tiny 'sim.expert={type: human}' sim.noise.enabled=false episodes=1 workers=1
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 
 import numpy as np
 
-from mtlfd.registries import EXPERTS
+from mtlfd.names import COMMANDS
+from mtlfd.registries import EXPERTS, SENSORS
 
 #: Logical keys -> pygame key names.
 KEYS: dict[str, tuple[str, ...]] = {
@@ -62,31 +70,67 @@ def controls_from_gamepad(axes: list[float]) -> np.ndarray:
 
 
 class HumanDriver:
-    """Reads pygame input each call; needs a pygame window with focus (e.g. one showing the camera).
+    """Shows the front camera in a pygame window and reads the person's input each call.
 
     Args:
-        record_hz: how often it is called (sets the steering ramp per call).
+        record_hz: how often it is called (sets the steering ramp per call and the real-time pacing).
+        scale: window pixels per camera pixel.
+        realtime: wait so that calls are 1 / ``record_hz`` apart (off for scripted tests).
     """
 
-    def __init__(self, record_hz: float = 6.0) -> None:
+    def __init__(self, record_hz: float = 6.0, scale: int = 3, realtime: bool = True) -> None:
         import pygame
 
+        if record_hz <= 0 or scale < 1:
+            raise ValueError(f"human driver needs record_hz > 0 and scale >= 1, got {record_hz}, {scale}")
         self._pg = pygame
-        pygame.init()
-        if pygame.display.get_surface() is None:
-            pygame.display.set_mode((320, 180))
-            pygame.display.set_caption("mtlfd: drive with arrows / WASD")
+        pygame.display.init()  # not pygame.init(): no audio device is needed
+        pygame.font.init()
         pygame.joystick.init()
         self._pad = pygame.joystick.Joystick(0) if pygame.joystick.get_count() else None
-        self.dt = 1.0 / record_hz
+        self.dt, self.scale, self.realtime = 1.0 / record_hz, int(scale), bool(realtime)
+        self._camera: object | None = None
+        self._font = None
         self.reset()
 
     def reset(self) -> None:
-        """Centres the wheel."""
+        """Centres the wheel (and restarts the pacing clock)."""
         self._steer = 0.0
+        self._last_call: float | None = None
+
+    def show(self, world: object) -> np.ndarray:
+        """Renders the ego's front camera from ``world`` into the window; returns the (H, W, 3) frame."""
+        from mtlfd.sim.config import get_raster
+
+        pg, cfg = self._pg, world.cfg
+        if self._camera is None:
+            self._camera = SENSORS.build(dict(cfg.sensors["rgb"]))
+        frame = self._camera.render(get_raster(cfg.town), world.snapshot())
+        height, width = frame.shape[:2]
+        size = (width * self.scale, height * self.scale)
+        window = pg.display.get_surface()
+        if window is None or window.get_size() != size:
+            window = pg.display.set_mode(size)
+            pg.display.set_caption("mtlfd: drive with arrows / WASD (or a gamepad)")
+        picture = pg.image.frombuffer(np.ascontiguousarray(frame).tobytes(), (width, height), "RGB")
+        window.blit(pg.transform.scale(picture, size), (0, 0))
+        self._font = self._font or pg.font.Font(None, 12 * self.scale)
+        hud = f"{3.6 * world.ego.speed:4.0f} km/h  {COMMANDS[int(world.command())]}"
+        window.blit(self._font.render(hud, True, (255, 255, 255), (0, 0, 0)), (4, 4))
+        pg.display.flip()
+        return frame
+
+    def _pace(self) -> None:
+        """Sleeps until 1 / record_hz has passed since the last call."""
+        now = time.monotonic()
+        if self.realtime and self._last_call is not None:
+            time.sleep(max(0.0, self._last_call + self.dt - now))
+        self._last_call = time.monotonic()
 
     def __call__(self, world: object) -> np.ndarray:
-        """The person's controls now (the world is ignored: the person sees the screen)."""
+        """Shows the camera, waits for the frame's time, then returns the person's controls."""
+        self.show(world)
+        self._pace()
         pg = self._pg
         pg.event.pump()
         if self._pad is not None:

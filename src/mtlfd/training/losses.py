@@ -111,7 +111,7 @@ def build_weights(cfg: Mapping[str, Any] | str) -> LossWeights:
     Raises:
         RegistryError: an unknown preset (listing the valid ones).
         ValueError: a negative weight.
-        TypeError: a weight the preset fixes (e.g. ``alpha`` for ``none``).
+        ValueError: a weight the preset fixes (e.g. ``alpha`` for ``none``), naming the preset's options.
     """
     return AUX_PRESETS.build(cfg)
 
