@@ -147,6 +147,34 @@ def test_an_option_naming_an_unregistered_key_is_refused(tmp_path: Path, monkeyp
         load_plugins()
 
 
+def test_a_global_package_suite_option_is_written_like_the_builtins(tmp_path: Path, monkeypatch) -> None:
+    """A plugin's ``# @package _global_`` suite file (``suite: {type: ...}``, a ``sim`` override) composes."""
+    from hydra import compose, initialize_config_dir
+
+    from mtlfd.paths import config_dir
+    from mtlfd.plugins import store_plugin_configs
+
+    _plugin(tmp_path, "my_suite", {
+        "__init__.py": "from mtlfd.eval.suites import tiny\n"
+                       "from mtlfd.registries import SUITES\nSUITES.register('tiny_again', tiny)\n",
+        "conf/suite/tiny_again.yaml": "# @package _global_\ndefaults:\n  - override /sim: tiny\n"
+                                      "suite:\n  type: tiny_again\n  seeds: [7]\n",
+    })  # fmt: skip
+    load_components()
+    monkeypatch.setenv("MTLFD_PLUGIN_DIRS", str(tmp_path))
+    load_plugins()
+    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+        cfg = compose("evaluate", overrides=["suite=tiny_again"])
+    assert cfg.suite.type == "tiny_again" and list(cfg.suite.seeds) == [7]
+    assert cfg.sim.town.nx == 3  # conf/sim/tiny.yaml, through the option's own defaults list
+    misnamed = tmp_path / "misnamed" / "conf" / "suite" / "tiny_twice.yaml"
+    misnamed.parent.mkdir(parents=True)
+    misnamed.write_text("# @package _global_\nsuite:\n  type: tiny_again\n")
+    with pytest.raises(PluginError, match=r"tiny_twice.yaml: option file name 'tiny_twice' must equal its "
+                       r"registry key, but it says type: tiny_again"):  # fmt: skip
+        store_plugin_configs(misnamed.parents[1], "misnamed")
+
+
 def test_a_broken_plugin_breaks_commands_in_one_line_and_not_import(tmp_path: Path) -> None:
     _plugin(tmp_path, "broken", {"__init__.py": "raise ImportError('needs the foo package')\n"})
     clis = "mtlfd.cli.train, mtlfd.cli.evaluate, mtlfd.cli.generate, mtlfd.cli.report, mtlfd.cli.dataset"

@@ -99,17 +99,30 @@ def store_plugin_configs(conf_dir: Path, provider: str) -> list[str]:
     for file in sorted(conf_dir.glob("*/*.yaml")):
         group, option = file.parent.name, file.stem
         node = OmegaConf.load(file)
-        check_option_file(file, node)
-        store.store(group=group, name=option, node=node, provider=provider)
+        package = package_header(file)
+        check_option_file(file, node, package)
+        store.store(group=group, name=option, node=node, package=package, provider=provider)
         stored.append(f"{group}/{option}")
     return stored
 
 
-def check_option_file(file: Path, node: object) -> None:
+def package_header(file: Path) -> str | None:
+    """The ``# @package <name>`` of an option file (Hydra's header, before any YAML), or None."""
+    for line in file.read_text().splitlines():
+        text = line.strip()
+        if text.startswith("# @package"):
+            return text.removeprefix("# @package").strip() or None
+        if text and not text.startswith("#"):
+            return None
+    return None
+
+
+def check_option_file(file: Path, node: object, package: str | None = None) -> None:
     """Enforces "option file name = registry key" for the groups of :data:`CONFIG_GROUPS`.
 
-    ``conf/fusion/gated.yaml`` must say ``type: gated``, and ``gated`` must be registered (by the
-    plugin or a built-in), so ``fusion=gated`` on the command line and the name in checkpoints,
+    ``conf/fusion/gated.yaml`` must say ``type: gated`` (a ``# @package _global_`` file, like the
+    built-in suites, under its group's key: ``suite: {type: ...}``), and ``gated`` must be registered
+    (by the plugin or a built-in), so ``fusion=gated`` on the command line and the name in checkpoints,
     tables and sweeps are the same word.
 
     Raises:
@@ -119,6 +132,8 @@ def check_option_file(file: Path, node: object) -> None:
     registry = CONFIG_GROUPS.get(group)
     if registry is None:
         return
+    if package == "_global_" and hasattr(node, "get"):  # e.g. a suite: its keys are under `suite:`
+        node = node.get(group)
     key = node.get("type") if hasattr(node, "get") else None
     if key != option:
         raise PluginError(
