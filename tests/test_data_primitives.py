@@ -106,3 +106,11 @@ def test_registry_and_bad_settings():
         PrimitiveAnnotator(halt_speed=-1)
     with pytest.raises(ValueError, match="recording rate"):
         PrimitiveAnnotator()(episode(), 0.0)
+
+
+def test_annotators_without_primitives_are_refused_before_any_episode() -> None:
+    ANNOTATORS.register("harsh", PrimitiveAnnotator)  # a user label (the conftest unregisters it)
+    with pytest.raises(ValueError, match=r"annotators \['harsh'\] lack 'primitives', which every dataset"):
+        build_annotators({"harsh": {}})
+    with pytest.raises(ValueError, match=r"annotator 'primitives' has no option 'windw_s'; its options"):
+        build_annotators({"primitives": {"windw_s": 1.0}})

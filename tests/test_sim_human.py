@@ -59,3 +59,11 @@ def test_the_window_shows_the_recorded_camera_in_real_time(monkeypatch) -> None:
     assert np.abs(shown.astype(int) - camera.astype(int)).mean() < 30  # the same picture (one step apart)
     assert all(np.isfinite(r.controls).all() and r.controls[1] == 0 for r in records)  # no key held
     pygame.display.quit()
+
+
+def test_a_bad_expert_option_fails_when_the_sim_config_is_read() -> None:
+    """Before any episode: the sim config's validation checks the expert's options, not only its name."""
+    from mtlfd.sim.config import SimConfig
+
+    with pytest.raises(ValueError, match=r"expert 'human' has no option 'version'; its options: record_hz"):
+        SimConfig.from_mapping({"expert": {"type": "human", "version": 3}})

@@ -76,6 +76,19 @@ class Registry(Generic[T]):
 
     def build(self, cfg: Mapping[str, Any] | str, **extra: Any) -> Any:
         """Builds a component from ``{"type": name, **kwargs}`` (or a bare name), plus ``extra`` kwargs."""
+        factory, kwargs = self.check(cfg)
+        return factory(**kwargs, **extra)
+
+    def check(self, cfg: Mapping[str, Any] | str) -> tuple[Callable[..., Any], dict[str, Any]]:
+        """Checks ``{"type": name, **kwargs}`` without building it: a known name, options it takes.
+
+        Returns:
+            The factory and the options, as :meth:`build` uses them.
+
+        Raises:
+            RegistryError: no ``type``, or an unknown one (listing the valid names).
+            ValueError: an option the component does not take (listing those it does).
+        """
         if isinstance(cfg, str):
             cfg = {"type": cfg}
         kwargs = {k: v for k, v in dict(cfg).items() if k != "type"}
@@ -83,7 +96,7 @@ class Registry(Generic[T]):
             raise RegistryError(f"{self.kind} config has no 'type'; valid names: {', '.join(self.names())}")
         factory: Callable[..., Any] = self.get(cfg["type"])  # type: ignore[assignment]
         self._check_options(str(cfg["type"]), factory, kwargs)
-        return factory(**kwargs, **extra)
+        return factory, kwargs
 
     def _check_options(self, name: str, factory: Callable[..., Any], options: Mapping[str, Any]) -> None:
         """Raises one ValueError for an option ``factory`` does not take, listing those it does.

@@ -121,6 +121,15 @@ def build_annotators(cfg: Mapping[str, Mapping] | None) -> dict[str, object]:
 
     Raises:
         RegistryError: for an unknown annotator name, listing the valid ones.
+        ValueError: annotators without ``primitives`` (the schema's array every dataset holds), or an
+            option an annotator does not take.
     """
     cfg = {"primitives": {}} if cfg is None else cfg
+    for name, kwargs in cfg.items():  # unknown names and options first: a typo of "primitives" too
+        ANNOTATORS.check({"type": name, **dict(kwargs or {})})
+    if "primitives" not in cfg:
+        raise ValueError(
+            f"annotators {sorted(cfg)} lack 'primitives', which every dataset holds (the 8 action "
+            "primitives the network learns); add it beside yours, e.g. {primitives: {}, ...}"
+        )
     return {name: ANNOTATORS.build({"type": name, **dict(kwargs or {})}) for name, kwargs in cfg.items()}

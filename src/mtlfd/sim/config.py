@@ -127,6 +127,7 @@ class SimConfig:
             raise ValueError(
                 f"unknown expert '{self.expert.get('type')}'; valid names: {', '.join(EXPERTS.names())}"
             )
+        EXPERTS.check(self.expert)  # its options, before any episode builds it
         if "rgb" not in self.sensors:
             raise ValueError("sensors must include 'rgb' (the front camera observation)")
         for key, sensor in self.sensors.items():
@@ -135,6 +136,7 @@ class SimConfig:
                     f"unknown sensor '{sensor.get('type')}' for '{key}'; "
                     f"valid names: {', '.join(SENSORS.names())}"
                 )
+            SENSORS.check(sensor)
             fov = sensor.get("fov_deg")
             if fov is not None and not 0.0 < float(fov) < 180.0:
                 raise ValueError(f"sensors.{key}.fov_deg must be in (0, 180) degrees, got {fov}")
