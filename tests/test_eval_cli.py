@@ -72,3 +72,13 @@ def test_report_needs_a_folder(tmp_path: Path) -> None:
         report({"multirun": None})
     with pytest.raises(ReportError, match="does not exist"):
         report({"multirun": str(tmp_path / "nope")})
+
+
+def test_a_partial_evaluation_does_not_replace_the_runs_whole_score(tmp_path: Path) -> None:
+    from mtlfd.cli.evaluate import covers
+
+    previous = tmp_path / "closed_loop.json"
+    assert covers({"episodes": [{"id": "a"}]}, previous)  # nothing to keep
+    previous.write_text(json.dumps({"episodes": [{"id": "a"}, {"id": "b"}]}))
+    assert not covers({"episodes": [{"id": "a"}]}, previous)  # e.g. a one-episode video run
+    assert covers({"episodes": [{"id": "b"}, {"id": "a"}, {"id": "c"}]}, previous)  # the suite again, or more

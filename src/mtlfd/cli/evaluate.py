@@ -139,9 +139,24 @@ def evaluate(cfg: Mapping[str, Any] | DictConfig) -> dict[str, Any]:
     run_dir = _training_run_dir(spec.checkpoint)
     if run_dir is not None:
         copy = run_dir / run_copy_name(spec.intervention)
-        shutil.copy(js, copy)
-        paths["run_copy"] = copy
+        if covers(results, copy):
+            shutil.copy(js, copy)
+            paths["run_copy"] = copy
+        else:
+            print(f"kept {copy}: it scores episodes this evaluation did not drive (results: {js})")
     return {**results, "paths": paths}
+
+
+def covers(results: Mapping[str, Any], previous: Path) -> bool:
+    """Whether ``results`` may replace the run copy ``previous``: there is none, or ``results`` drove
+    every episode it scored (a video of one episode does not replace a whole suite's score)."""
+    if not previous.is_file():
+        return True
+    try:
+        before = {row["id"] for row in json.loads(previous.read_text())["episodes"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return True  # unreadable: replace it
+    return before <= {row["id"] for row in results["episodes"]}
 
 
 def run_copy_name(intervention: str) -> str:
