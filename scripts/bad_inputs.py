@@ -328,6 +328,37 @@ CASES: tuple[Case, ...] = (
         ("mtlfd-report", "multirun={work}/good"),
         "good",
     ),
+    # --- added with the _target_ optimizer groups and the registry's option check
+    _train(
+        "train_optimizer_target",
+        "optimizer class that does not exist",
+        "optimizer._target_ 'torch.optim.Adamm' is not a torch.optim",
+        "optimizer._target_=torch.optim.Adamm",
+    ),
+    _train(
+        "train_fusion_option",
+        "misspelt fusion option",
+        "fusion 'attention' has no option 'slot'",
+        "+fusion.slot=8",
+    ),
+    Case(
+        "generate_expert_option",
+        "expert option the human driver does not take",
+        ("mtlfd-generate", "sim=tiny", "~sim.expert", "+sim.expert={type:human,version:3}"),
+        "expert 'human' has no option 'version'",
+    ),
+    Case(
+        "generate_no_primitives",
+        "annotators without the primitives",
+        ("mtlfd-generate", "annotators={}"),
+        "lack 'primitives'",
+    ),
+    Case(
+        "evaluate_intervention",
+        "intervention without a checkpoint",
+        ("mtlfd-evaluate", "suite=tiny", "intervention=gt"),
+        "intervention=gt feeds a network's control path: set checkpoint=PATH",
+    ),
 )
 
 
