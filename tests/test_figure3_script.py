@@ -17,7 +17,8 @@ TINY = ["data.generate.frames=300", "trainer.max_steps=3", "trainer.val_check_in
 
 def _run(out: Path) -> subprocess.CompletedProcess:
     args = [sys.executable, "scripts/figure3.py", "--out", str(out),
-            "--variants", "attention-full,attention-none", "--seeds", "0", "--eval-seeds", "20", "--intervene", "attention-full", *TINY]  # fmt: skip
+            "--variants", "attention-full,attention-none", "--seeds", "0", "--eval-seeds", "20",
+            "--intervene", "attention-full", *TINY]  # fmt: skip
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     return subprocess.run(args, cwd=REPO_ROOT, capture_output=True, text=True, env=env, timeout=600)
 
