@@ -168,8 +168,16 @@ class ExportedPolicy(Policy):
             self._frames.append(frame)
         return np.stack(self._frames)[None]
 
-    def forward(self, obs: Mapping[str, Any]) -> dict[str, Any]:
-        """Pushes the observation into the history and runs the artifact; returns the output dict."""
+    def forward(
+        self, obs: Mapping[str, Any], aux_override: Mapping[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """Pushes the observation into the history and runs the artifact; returns the output dict.
+
+        Raises:
+            ValueError: for an ``aux_override``: an export has no input for the control path.
+        """
+        if aux_override:
+            raise ValueError("an exported policy has no auxiliary input: interventions need checkpoint=PATH")
         flat = self.model.run(
             self._window(obs["rgb"]),
             np.asarray(obs["speed"], np.float32).reshape(1),
