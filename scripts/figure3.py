@@ -18,7 +18,7 @@ control path: offline on every job, ``python -m mtlfd.eval.intervention``; close
 
 Rerunning continues: a job whose ``summary.json`` exists is not trained again (a killed one resumes
 from its ``last.ckpt``), a score whose ``closed_loop[_<mode>].json`` exists is not driven again, and
-the offline interventions run only while a job lacks its ``interventions.json``.
+a job's offline interventions run only while it lacks its ``interventions.json``.
 """
 
 from __future__ import annotations
@@ -125,10 +125,11 @@ def main() -> None:
             for variant in intervene:
                 for mode in ("gt", "shuffle", "zero"):
                     score(out / variant / f"seed{seed}", args, mode)
-        seeds = list(map(int, args.seeds.split(",")))
-        jobs = [out / variant / f"seed{seed}" for seed in seeds for variant in variants]
-        if any(not (job / "interventions.json").is_file() for job in jobs):  # every job's, in one pass
-            run([PYTHON, "-m", "mtlfd.eval.intervention", str(out)], out / "interventions.log")
+        for seed in map(int, args.seeds.split(",")):
+            for variant in variants:
+                folder = out / variant / f"seed{seed}"
+                if not (folder / "interventions.json").is_file():
+                    run([PYTHON, "-m", "mtlfd.eval.intervention", str(folder)], folder / "interventions.log")
     report = out / "report"
     run([PYTHON, "-m", "mtlfd.cli.report", f"multirun={out}", f"out_dir={report}"], out / "report.log")
     print(f"[figure3] done in {time.perf_counter() - start:.0f} s; report: {report / 'report.md'}")
