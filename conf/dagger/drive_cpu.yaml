@@ -16,9 +16,8 @@ data:
   path: ${paths.data_dir}/demos_drive_cpu
   batch_size: 16
   val_fraction: 0.08
-  # the last drive_cpu run without it failed 4 of its 8 town episodes by never starting again (BC's
-  # inertia): starts, turns and halts are drawn 4x / 2x / 2x as often (docs/dagger.md)
-  sampling: {start: 4.0, turn: 2.0, halt: 2.0}
+  # no oversampling: data.sampling={start: 4, turn: 2, halt: 2} measured worse here (town slice 5/18
+  # against 12/18 without it, tiny suite 15/30 against 21/30; docs/benchmark.md)
   generate:
     frames: 18000   # ~30 default-town episodes, ~3 min with 2 workers
     max_frames: 600  # 100 s per episode: starts, junctions and traffic rather than long cruises
