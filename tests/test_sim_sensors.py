@@ -17,7 +17,7 @@ from mtlfd.sim.raster import rasterize
 from mtlfd.sim.sensors import EGO_COLOUR, coloured_raster
 from mtlfd.sim.state import RED, Agents, TrafficLights, WorldSnapshot
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "sensor"
+SIM_DEFAULT = Path(__file__).resolve().parents[1] / "conf" / "sim" / "default.yaml"
 RED_CAR, BLUE_CAR = (220, 20, 20), (20, 20, 220)
 
 
@@ -266,12 +266,36 @@ def test_coloured_raster_is_cached_per_raster(raster):
     assert coloured_raster(raster) is coloured_raster(raster)
 
 
-@pytest.mark.parametrize("path", sorted(CONF.glob("*.yaml")), ids=lambda p: p.stem)
-def test_sensor_option_files_build_and_are_named_after_their_registry_key(raster, path):
-    cfg = yaml.safe_load(path.read_text())
-    assert cfg["type"] == path.stem
+@pytest.mark.parametrize("name", ["rgb", "bev"])
+def test_the_default_sim_config_sensors_build_and_render_their_shape(raster, name):
+    cfg = yaml.safe_load(SIM_DEFAULT.read_text())["sensors"][name]
     sensor = SENSORS.build(cfg)
-    assert sensor.render(raster, snapshot()).shape == sensor.shape
+    frame = sensor.render(raster, snapshot())
+    assert frame.shape == sensor.shape and frame.dtype == np.uint8
+    if name == "rgb":
+        assert sensor.shape == (cfg["height"], cfg["width"], 3)
+    else:
+        assert sensor.shape[:2] == (cfg["size"], cfg["size"])
+
+
+def test_a_protected_turn_shows_a_green_arrow_pointing_its_way(raster, camera):
+    def render(arrows):
+        light = TrafficLights(
+            np.array([[56.0, 5.0]]), np.array([np.pi]), np.array([RED], np.int8), np.array([arrows])
+        )
+        return camera.render(raster, snapshot(lights=light))
+
+    green, red = (40, 230, 80), (255, 40, 30)
+    plain, left, right = render([False, False]), render([True, False]), render([False, True])
+    assert mask_of(plain, green).sum() == 0
+    for frame in (left, right):
+        assert mask_of(frame, red).sum() > 0  # the ball stays red for the straight-on movement
+        assert mask_of(frame, green).sum() > 3
+    left_cols, right_cols = (np.nonzero(mask_of(f, green))[1] for f in (left, right))
+    assert left_cols.mean() < right_cols.mean()
+    # the left arrow's tip is its narrowest column, on the left: fewer green rows there than at its base
+    rows = mask_of(left, green).sum(axis=0)
+    assert rows[left_cols.min()] <= rows[left_cols.max()]
 
 
 def test_vehicle_fades_into_the_haze_as_it_nears_max_range(raster, camera):

@@ -78,3 +78,25 @@ def test_bad_timings_fail_with_one_sentence():
         LightParams(min_green_s=20.0).validate()
     with pytest.raises(ValueError, match=">= 0"):
         LightParams(all_red_s=-1.0).validate()
+
+
+def test_signal_heads_show_green_turn_arrows_only_in_the_protected_interval():
+    from mtlfd.sim.config import SimConfig
+    from mtlfd.sim.world import World
+
+    world = World(SimConfig.from_mapping({"n_vehicles": 0, "n_pedestrians": 0}), seed=0)
+    p = world.signals.p
+    parity = world.town.arm[world._light_lanes] % 2  # the phase each head's approach belongs to
+
+    world.signals.clock[:] = 0.5 * p.left_s  # phase 0, protected turns
+    world.lights = world.signals.states()[0]
+    lights = world.snapshot().lights
+    arrows = lights.lit_arrows()
+    assert arrows[parity == 0].any(axis=1).all()  # every phase-0 approach has a turn it may take
+    assert (lights.state[parity == 0] == RED).all()  # ... while straight-on waits
+    assert not arrows[parity == 1].any()  # the crossing phase is red, turns included
+
+    world.signals.clock[:] = p.left_s + 0.5 * p.green_s  # phase 0, green for every movement
+    world.lights = world.signals.states()[0]
+    lights = world.snapshot().lights
+    assert (lights.state[parity == 0] == GREEN).all() and not lights.lit_arrows().any()

@@ -78,16 +78,31 @@ class Agents:
 
 @dataclass(frozen=True)
 class TrafficLights:
-    """K signal heads: where they stand, which way they face, and their state (GREEN/YELLOW/RED)."""
+    """K signal heads: where they stand, which way they face, what their lamps show.
+
+    Attributes:
+        position: (K, 2) metres.
+        heading: (K,) radians, the direction the head faces (towards approaching traffic).
+        state: (K,) GREEN/YELLOW/RED of the ball, i.e. of the straight-on movement.
+        arrows: (K, 2) bool, a green left / right turn arrow lit: a protected turn that may go while
+            the ball is red (``None``: no arrows).
+    """
 
     position: np.ndarray
     heading: np.ndarray
     state: np.ndarray
+    arrows: np.ndarray | None = None
 
     @staticmethod
     def empty() -> TrafficLights:
         """No signals."""
         return TrafficLights(np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int8))
+
+    def lit_arrows(self) -> np.ndarray:
+        """(K, 2) bool: the green left / right arrows that are lit (all False without arrows)."""
+        if self.arrows is None:
+            return np.zeros((len(self.heading), 2), bool)
+        return np.asarray(self.arrows, bool).reshape(len(self.heading), 2)
 
 
 @dataclass(frozen=True)

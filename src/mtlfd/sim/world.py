@@ -22,7 +22,8 @@ from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M, EgoState
 from mtlfd.sim.pedestrians import PED_SIZE_M, Pedestrians
 from mtlfd.sim.planner import Route, plan_route
 from mtlfd.sim.signals import Signals
-from mtlfd.sim.state import Agents, TrafficLights, WorldSnapshot
+from mtlfd.sim.state import GREEN, RED, Agents, TrafficLights, WorldSnapshot
+from mtlfd.sim.town import LEFT, RIGHT
 from mtlfd.sim.traffic import FAR_M, Traffic
 
 #: RGB of the ego car in sensor images.
@@ -94,6 +95,7 @@ class World:
         self.signals = Signals(town, cfg.lights)
         self.lights = self.signals.states()[0]
         self._light_lanes, self._light_pos, self._light_heading = self._signal_heads()
+        self._light_turns = self._turn_connectors(self._light_lanes)
         self._sync_ego_row()
         self._npc_pos, self._npc_head = self.traffic.poses()
 
@@ -251,6 +253,22 @@ class World:
         )
         return lanes, pos + right * (offset + 0.8)[:, None], head + math.pi
 
+    def _turn_connectors(self, lanes: np.ndarray) -> np.ndarray:
+        """(K, 2) the left / right turn connector each road lane feeds (-1 where it has none)."""
+        town = self.town
+        turns = np.full((len(lanes), 2), -1, np.int64)
+        for row, lane in enumerate(lanes):
+            for connector in town.successors[lane]:
+                for col, turn in enumerate((LEFT, RIGHT)):
+                    if town.turn[connector] == turn:
+                        turns[row, col] = connector
+        return turns
+
+    def _lit_arrows(self, ball: np.ndarray) -> np.ndarray:
+        """(K, 2) green turn arrows: the turn connector is green while the head's ball is not."""
+        turn_state = np.where(self._light_turns >= 0, self.lights[np.maximum(self._light_turns, 0)], RED)
+        return (turn_state == GREEN) & (ball != GREEN)[:, None]
+
     def snapshot(self) -> WorldSnapshot:
         """The world as plain arrays for sensors (ego, NPC vehicles, pedestrians, lights)."""
         t, ego = self.traffic, self.ego
@@ -263,7 +281,8 @@ class World:
             self._npc_pos[npc].copy(), self._npc_head[npc].copy(), t.v[npc].copy(),
             t.length[npc], t.width[npc], t.height[npc], t.color[npc],
         )  # fmt: skip
-        lights = TrafficLights(self._light_pos, self._light_heading, self.lights[self._light_lanes].copy())
+        ball = self.lights[self._light_lanes].copy()
+        lights = TrafficLights(self._light_pos, self._light_heading, ball, self._lit_arrows(ball))
         return WorldSnapshot(self.time, ego_agents, vehicles, self.peds.agents(), lights)
 
     def npc_stats(self) -> dict[str, float]:

@@ -94,6 +94,8 @@ def _agent_major(values: np.ndarray, n: int, k: int) -> np.ndarray:
 class _Boxes:
     """N upright boxes: footprint, vertical extent (m), colour; ``lamp`` >= 0 marks a signal head's state.
 
+    ``arrows`` (N, 2) are a signal head's lit green left / right turn arrows (False elsewhere).
+
     ``anchor`` is the centre of the object a box belongs to: boxes sort far to near by their anchor, and
     the boxes of one object keep their listed order (bottom to top), which is the right occlusion order
     for a camera above the lower part.
@@ -107,6 +109,7 @@ class _Boxes:
     top: np.ndarray
     colour: np.ndarray
     lamp: np.ndarray
+    arrows: np.ndarray
     anchor: np.ndarray
 
     @staticmethod
@@ -136,6 +139,7 @@ class _Boxes:
             flat(frac["top"] * height),
             flat(colour).astype(np.uint8),
             np.full(n * k, -1, np.int64),
+            np.zeros((n * k, 2), bool),
             flat(centre),
         )
 
@@ -156,6 +160,7 @@ class _Boxes:
             np.where(is_head, HEAD_TOP, POLE_HEIGHT),
             np.where(is_head[:, None], HEAD_COLOUR, POLE_COLOUR).astype(np.uint8),
             np.where(is_head, np.repeat(np.asarray(lights.state, np.int64), 2), -1),
+            np.repeat(lights.lit_arrows(), 2, axis=0) & is_head[:, None],
             position,
         )
 
@@ -398,7 +403,7 @@ class FrontCamera:
                 else:
                     cv2.fillConvexPoly(frame, pixels[i, k], colours[i][k], cv2.LINE_AA, SHIFT)
             if boxes.lamp[i] >= 0 and visible[i, 0]:
-                self._draw_lamps(frame, camera[i], int(boxes.lamp[i]))
+                self._draw_lamps(frame, camera[i], int(boxes.lamp[i]), boxes.arrows[i])
 
     def _fill_clipped(self, frame: np.ndarray, face: np.ndarray, colour: list[int]) -> None:
         """Fills a convex face (K, 3) in camera metres after clipping it at the near plane."""
@@ -412,17 +417,45 @@ class FrontCamera:
         uv = uv[..., :2] / uv[..., 2:3]
         return np.round(np.clip(uv, -1e5, 1e5) * ONE).astype(np.int32)
 
-    def _draw_lamps(self, frame: np.ndarray, head: np.ndarray, state: int) -> None:
-        """Three lamps (red, yellow, green from the top) on the front face of a signal head (8, 3)."""
+    def _draw_lamps(self, frame: np.ndarray, head: np.ndarray, state: int, arrows: np.ndarray) -> None:
+        """Three lamps (red, yellow, green from the top) on the front face of a signal head (8, 3).
+
+        A lit turn arrow (``arrows``: left, right) replaces the dark green ball by a green arrow
+        pointing that way, as a protected turn shows while the ball is red.
+        """
         front_bottom, front_top = 0.5 * (head[0] + head[1]), 0.5 * (head[4] + head[5])
         for slot, lamp_state in enumerate((RED, YELLOW, GREEN)):
             centre = front_top + (slot + 0.5) / 3 * (front_bottom - front_top)
             if centre[2] <= NEAR_PLANE:
                 continue
+            if lamp_state == GREEN and arrows.any():
+                self._draw_arrows(frame, head, centre, arrows)
+                continue
             ((u, v),) = self._project(centre[None])
             radius = round(self.focal * LAMP_RADIUS / centre[2] * ONE)
             colour = LAMP_COLOURS[lamp_state] if lamp_state == state else DIM_LAMP
             cv2.circle(frame, (int(u), int(v)), max(radius, ONE // 2), colour, -1, cv2.LINE_AA, SHIFT)
+
+    def _draw_arrows(
+        self, frame: np.ndarray, head: np.ndarray, centre: np.ndarray, arrows: np.ndarray
+    ) -> None:
+        """Green left / right arrows around a lamp slot's ``centre`` (camera metres) on a head (8, 3).
+
+        The head faces the driver, so its own right side (corner FR, ``head[1]``) is the driver's left.
+        Both arrows lit: two smaller ones side by side, their bases at the slot's centre.
+        """
+        half = LAMP_RADIUS * (0.7 if arrows.all() else 1.0)  # half the arrow's length and height
+        offset = half if arrows.all() else 0.5 * LAMP_RADIUS  # its middle, from the slot's centre
+        to_left, up = head[1] - head[0], head[4] - head[0]
+        to_left, up = (v / max(float(np.linalg.norm(v)), 1e-9) for v in (to_left, up))
+        for pointing, lit in zip((1.0, -1.0), arrows, strict=True):
+            if lit:
+                middle = centre + pointing * offset * to_left
+                tip_dir, up_dir = pointing * half * to_left, half * up
+                triangle = np.stack([middle + tip_dir, middle - tip_dir + up_dir, middle - tip_dir - up_dir])
+                if (triangle[:, 2] > NEAR_PLANE).all():
+                    colour = LAMP_COLOURS[GREEN]
+                    cv2.fillConvexPoly(frame, self._project(triangle), colour, cv2.LINE_AA, SHIFT)
 
 
 #: Corner indices (into bottom FL FR RR RL, top FL FR RR RL) of a box's faces: front, right, rear, left, top.
