@@ -254,6 +254,19 @@ def test_bev_shows_the_road_around_the_ego(raster, bev):
     assert not np.all(frame[5, 5] == road_colour)
 
 
+def test_bev_draws_a_lit_turn_arrow_as_a_green_dot_on_the_turns_side(raster, bev):
+    def colour_columns(arrows, colour):
+        light = TrafficLights(
+            np.array([[56.0, 5.0]]), np.array([np.pi]), np.array([RED], np.int8), np.array([arrows])
+        )
+        return np.nonzero(mask_of(bev.render(raster, snapshot(lights=light)), colour))[1]
+
+    green, red = (40, 230, 80), (255, 40, 30)
+    assert len(colour_columns([False, False], green)) == 0
+    ball = colour_columns([True, False], red).mean()
+    assert colour_columns([True, False], green).mean() < ball < colour_columns([False, True], green).mean()
+
+
 def test_bev_follows_size_and_rejects_bad_settings(raster):
     small = SENSORS.build({"type": "bev", "size": 64, "metres": 30.0, "ahead": 0.0})
     assert small.render(raster, snapshot()).shape == small.shape == (64, 64, 3)

@@ -20,12 +20,16 @@ from mtlfd.sim.sensors.common import (
     raster_to_world,
 )
 from mtlfd.sim.state import (
+    GREEN,
     OFFROAD,
     Agents,
     MapRaster,
     TrafficLights,
     WorldSnapshot,
 )
+
+#: Metres beside a signal's dot at which a lit turn arrow's green dot is drawn.
+ARROW_DOT_M = 1.2
 
 
 # ---------------------------------------------------------------------------------- bird's-eye view
@@ -34,7 +38,8 @@ class BirdsEyeView:
     """A top-down view that turns with the ego: ego heading up, the driver's right on the image right.
 
     One ``cv2.warpAffine`` of the coloured raster, then every agent as a filled rotated rectangle
-    (its own colour; the ego in :data:`EGO_COLOUR`) and every signal as a dot of its state's colour.
+    (its own colour; the ego in :data:`EGO_COLOUR`) and every signal as a dot of its state's colour
+    (plus a green dot on the turn's side per lit turn arrow).
 
     Args:
         size: image side in pixels (square).
@@ -107,10 +112,23 @@ class BirdsEyeView:
             cv2.fillConvexPoly(frame, poly, tuple(int(c) for c in colour), cv2.LINE_AA, SHIFT)
 
     def _draw_lights(self, frame: np.ndarray, affine: np.ndarray, lights: TrafficLights) -> None:
-        """A dot in the state's colour at each signal in view."""
-        uv, keep = self._in_view(affine, lights.position, margin=2)
+        """A dot in the ball's colour at each signal in view, and a green dot beside it per lit arrow.
+
+        A lit left (right) arrow is drawn 1.2 m to the approaching driver's left (right) of the ball;
+        the head faces the driver, so the driver's left is the head's right.
+        """
         radius = max(round(0.6 * self.scale * ONE), ONE)
-        for (u, v), state in zip(
-            np.round(uv[keep] * ONE).astype(int), np.asarray(lights.state)[keep], strict=True
-        ):
-            cv2.circle(frame, (int(u), int(v)), radius, LAMP_COLOURS[int(state)], -1, cv2.LINE_AA, SHIFT)
+        heading = np.asarray(lights.heading, float)
+        drivers_left = np.stack([-np.sin(heading), np.cos(heading)], axis=-1).reshape(-1, 2)
+        arrows = lights.lit_arrows()
+        position = np.asarray(lights.position, float).reshape(-1, 2)
+        dots = [(position, np.asarray(lights.state, np.int64), np.ones(len(position), bool))]
+        for col, side in enumerate((1.0, -1.0)):
+            dots.append(
+                (position + side * ARROW_DOT_M * drivers_left, np.full(len(position), GREEN), arrows[:, col])
+            )
+        for where, state, lit in dots:
+            uv, keep = self._in_view(affine, where, margin=2)
+            keep &= lit
+            for (u, v), k in zip(np.round(uv[keep] * ONE).astype(int), state[keep], strict=True):
+                cv2.circle(frame, (int(u), int(v)), radius, LAMP_COLOURS[int(k)], -1, cv2.LINE_AA, SHIFT)
