@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mtlfd.sim.pedestrians import PedestrianParams, Pedestrians, build_sidewalk_graph
-from mtlfd.sim.state import RED, Agents
+from mtlfd.sim.state import RED, YELLOW, Agents
 from mtlfd.sim.town import build_grid_town
 from mtlfd.sim.traffic import FAR_M, Traffic, TrafficParams
 
@@ -51,6 +51,22 @@ def test_vehicles_stop_at_a_red_light(town):
     _run(town, tr, 20.0, red)
     assert (tr.lane == lane).all() and (tr.v < 0.1).all()
     assert (tr.s < town.length[lane]).all()
+
+
+@pytest.mark.parametrize(("speed", "keeps"), [(6.0, False), (1.5, True)])
+def test_the_ego_gives_its_grant_back_at_yellow_when_it_can_stop_unless_pulling_away(town, speed, keeps):
+    tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
+    lane = next(int(r) for r in town.road_lane_ids if town.junctions[town.junction[r]].signalled)
+    tr.lane[:], tr.v[:] = lane, [speed, 0.0]
+    tr.s[:] = [town.length[lane] - 14.0, town.length[lane] - 80.0]  # the ego 14 m before its line
+    tr.next_lane = tr._choose_next(tr.lane)
+    tr.admitted[0] = True  # granted on the last of the green
+    yellow = np.full(town.n_lanes, YELLOW, np.int8)
+    tr.admit(yellow, np.zeros(town.n_lanes, bool), DT)
+    assert bool(tr.admitted[0]) is keeps
+    tr.admitted[1], tr.v[1], tr.s[1] = True, speed, town.length[lane] - 40.0  # an NPC keeps its grant
+    tr.admit(yellow, np.zeros(town.n_lanes, bool), DT)
+    assert tr.admitted[1]
 
 
 def test_sudden_stops_halt_npcs_for_a_while(town):

@@ -15,7 +15,9 @@ rule rather than pairwise negotiation:
   waited at the line may clear the junction on yellow or in the all-red after it, as drivers do
   (NPCs only: the ego stops for the red);
 * a grant is given back when the movement turns red before the vehicle reaches its line and it can
-  still stop comfortably;
+  still stop comfortably; the ego gives it back already at yellow (a grant taken on the last of the
+  green, then slowing for its turn, would otherwise reach the line on red), unless it is pulling
+  away from the line (below ``YELLOW_REVOKE_MS``);
 * a head that has waited more than ``deadlock_s`` ignores priorities (still never a conflict).
 
 Row 0 is the ego: the world writes its lane position and speed, and it takes part in occupancy,
@@ -38,6 +40,10 @@ FAR_M = 1.0e3
 #: (left) turn's centreline is ~1.9 m, a car width, from the straight one only after ~6 (7) m. A car
 #: standing with its rear 4.5 m in was not followed, and the ego ran into it.
 MOUTH_M = 8.0
+
+#: m/s above which the ego gives a junction grant back when its light turns yellow and it can still
+#: stop comfortably; slower, it is pulling away from the line and goes on.
+YELLOW_REVOKE_MS = 2.0
 
 #: Car colours (RGB) NPCs are painted with.
 PALETTE = np.array(
@@ -311,7 +317,9 @@ class Traffic:
         # A grant taken on green / yellow is given back when the movement turns red while the
         # vehicle is still before its line and can stop comfortably (it would run the red otherwise);
         # NPCs keep it through the all-red clearance, which exists to let them clear the junction.
+        # The ego gives a moving grant back at yellow too, as a driver stops for a yellow it can stop for.
         late = self.admitted & on_road & (signal == RED) & (~clearing[self.next_lane] | ego)
+        late |= self.admitted & on_road & ego & (signal == YELLOW) & (v > YELLOW_REVOKE_MS)
         self.admitted &= ~(late & (to_end > v**2 / (2.0 * p.b_comf) + 0.5))
         heads = on_road & (self.leader_in_lane() < 0) & ~self.admitted
         heads[0] &= self.ego_on_route
