@@ -41,6 +41,7 @@ from mtlfd.registries import (
     SENSORS,
     SUITES,
 )
+from mtlfd.sim.expert import EXPERT_VERSION
 
 #: plugin folder of each worked example -> (its registry, its key, the contract's heading).
 EXAMPLES = {
@@ -189,7 +190,7 @@ def test_cautious_expert_and_harsh_brake_make_a_dataset(demos: Path) -> None:
     card = read_card(demos)
     assert card["sim"]["expert"] == {
         "type": "cautious",
-        "version": 3,
+        "version": EXPERT_VERSION,
         "overtake": True,
         "max_speed": MAX_SPEED,
     }

@@ -114,7 +114,7 @@ def test_expert_reaches_its_goal_at_default_density():
 
 
 def test_an_expert_version_other_than_the_current_one_is_refused():
-    with pytest.raises(ValueError, match=r"expert.version is 1, but this rule_based expert is version 3"):
+    with pytest.raises(ValueError, match=r"expert.version is 1, but this rule_based expert is version 4"):
         EXPERTS.build({"type": "rule_based", "version": 1})
 
 

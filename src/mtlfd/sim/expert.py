@@ -35,7 +35,7 @@ KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
 
 #: Bumped whenever the expert drives differently for the same seed; ``expert.version`` in the sim
 #: config (and so the dataset card) names it, and a config naming another version is refused.
-EXPERT_VERSION = 3
+EXPERT_VERSION = 4
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
 QUEUE_GAP_M = 20.0
