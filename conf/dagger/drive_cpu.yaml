@@ -38,7 +38,8 @@ dagger:
   # three iterations left it at 0.5 x the expert's success on the town slice; two more of beta 0 follow
   beta: [1.0, 0.5, 0.25, 0.0, 0.0, 0.0]
   # 16 rollouts and 1800 steps per iteration (was 12 and 1200: tiny suite 21/30 -> 28/30, town slice
-  # 12/18 -> 14/18 on unseen seeds; 35 min wall on a quiet 2-core machine; docs/benchmark.md)
+  # 12/18 -> 14/18 on unseen seeds at training seed 0; seed 1: 24/30 and 12/18; 35-43 min wall on
+  # 2 cores; docs/benchmark.md)
   steps: [3000, 1800, 1800, 1800, 1800, 1800]
   episodes: 16
   max_frames: 600
