@@ -12,7 +12,7 @@ from mtlfd.registries import EXPERTS
 from mtlfd.sim.affordances import affordances
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.dynamics import EgoState
-from mtlfd.sim.expert import KEEP
+from mtlfd.sim.expert import BACK, EXPERT_VERSION, KEEP
 from mtlfd.sim.noise import DartNoise, NoiseParams
 from mtlfd.sim.rollout import demonstrate
 from mtlfd.sim.state import RED
@@ -114,19 +114,26 @@ def test_expert_reaches_its_goal_at_default_density():
 
 
 def test_an_expert_version_other_than_the_current_one_is_refused():
-    with pytest.raises(ValueError, match=r"expert.version is 1, but this rule_based expert is version 4"):
+    expected = f"expert.version is 1, but this rule_based expert is version {EXPERT_VERSION}"
+    with pytest.raises(ValueError, match=expected):
         EXPERTS.build({"type": "rule_based", "version": 1})
 
 
-def _behind_a_queue_at_a_red_light() -> tuple[World, float]:
-    """The ego 45 m before a red light (fixed-time signals) behind two cars standing at the line."""
+def _behind_a_queue_at_a_red_light(gap_in_queue: bool = False) -> tuple[World, float]:
+    """The ego 45 m before a red light (fixed-time signals) behind two cars standing at the line.
+
+    With ``gap_in_queue`` the ego starts 100 m before the line on a block of at least 110 m and a
+    third car stands 60 m before it for 15 s: the tail of the queue, behind a gap of ~40 m,
+    outside the junction's 45 m.
+    """
     cfg = SimConfig.from_mapping(
         {"render": False, "n_vehicles": 3, "n_pedestrians": 0, "lights": {"actuated": False}}
     )
     for seed in range(50):
         world = World(cfg, seed=seed)
         town, lane = world.town, int(world.route.lanes[0])
-        if town.junctions[town.junction[lane]].signalled and world.route.lanes.size > 1:
+        long_enough = not gap_in_queue or town.length[lane] >= 110.0
+        if town.junctions[town.junction[lane]].signalled and world.route.lanes.size > 1 and long_enough:
             break
     signals, junction, movement = world.signals, town.junction[lane], int(world.route.lanes[1])
     for clock in np.arange(0.0, 2 * signals.p.period, 0.5):  # a moment with >= 12 s of red ahead
@@ -138,11 +145,16 @@ def _behind_a_queue_at_a_red_light() -> tuple[World, float]:
             break
     length = float(town.length[lane])
     ln = town.lanes[lane]
-    x, y = ln.position(length - 45.0, 0.0)
-    world.ego = EgoState(float(x), float(y), float(ln.heading_at(length - 45.0)), 4.0)
+    ego_s = length - (100.0 if gap_in_queue else 45.0)
+    x, y = ln.position(ego_s, 0.0)
+    world.ego = EgoState(float(x), float(y), float(ln.heading_at(ego_s)), 4.0)
     t = world.traffic
-    t.lane[1:], t.s[1:], t.v[1:], t.stop_timer[1:] = lane, [length - 5.5, length - 13.0, 5.0], 0.0, 0.0
-    t.lane[3] = int(town.road_lane_ids[town.road_lane_ids != lane][0])  # the third parked elsewhere
+    third = length - 60.0 if gap_in_queue else 5.0
+    t.lane[1:], t.s[1:], t.v[1:], t.stop_timer[1:] = lane, [length - 5.5, length - 13.0, third], 0.0, 0.0
+    if gap_in_queue:
+        t.stop_timer[3] = 15.0  # the tail stands for a while (a sudden stop) before closing up
+    else:
+        t.lane[3] = int(town.road_lane_ids[town.road_lane_ids != lane][0])  # the third parked elsewhere
     t.next_lane[1:3] = movement  # the queue goes the ego's way, on the same red
     world.route_index = 0
     world.refresh()
@@ -159,3 +171,40 @@ def test_a_stopped_queue_at_a_red_light_is_not_overtaken():
         assert expert.manoeuvre == KEEP and world.lateral > -1.0
     assert world.lights[world.route.lanes[1]] == RED and world.ego.speed < 0.2  # it waits in the queue
     assert length - 13.0 - 10.0 < world.lane_s < length - 13.0 - 4.0
+
+
+def test_the_stopped_tail_of_a_queue_at_a_red_light_is_not_overtaken():
+    """A gap in a queue does not make its tail a car to pass: the queue moves off as one at green,
+    and an ego beside it has no slot to return to (it ended standing head-on with oncoming cars)."""
+    world, length = _behind_a_queue_at_a_red_light(gap_in_queue=True)
+    expert = EXPERTS.build({"type": "rule_based"})
+    for _ in range(6 * 10):
+        controls = expert(world)
+        for _ in range(2):
+            assert not world.step(controls, 1 / 12).collision
+        assert expert.manoeuvre == KEEP and world.lateral > -1.0
+    assert world.lights[world.route.lanes[1]] == RED and world.ego.speed < 0.2
+    assert length - 60.0 - 12.0 < world.lane_s < length - 60.0 - 4.0  # it waits behind the tail
+
+
+def test_a_returning_ego_drops_back_behind_a_car_driving_beside_it():
+    """Returning from the opposite lane beside a car that drives on at the limit, the ego brakes to
+    merge in behind it; keeping abreast, it never found the merge clear before the block ended."""
+    world = _behind_a_broken_down_car()
+    lane = int(world.route.lanes[0])
+    ln, width = world.town.lanes[lane], world.town.lane_width
+    x, y = ln.position(30.0, -width)
+    world.ego = EgoState(float(x), float(y), float(ln.heading_at(30.0)), 9.0)
+    t = world.traffic
+    t.lane[1], t.s[1], t.v[1], t.stop_timer[1] = lane, 28.0, 9.0, 0.0  # beside it, 2 m back
+    t.speed_factor[1], t.stop_rate[1] = 1.0, 0.0  # it drives on at the limit
+    world.refresh()
+    assert world.in_opposite_lane
+    expert = EXPERTS.build({"type": "rule_based"})
+    expert.state = BACK  # as after an aborted pass
+    for _ in range(6 * 5):  # 5 s of 1/6 s control periods
+        controls = expert(world)
+        for _ in range(2):
+            assert not world.step(controls, 1 / 12).collision
+    assert not world.in_opposite_lane and abs(world.lateral) < 1.0  # back in its own lane within 5 s
+    assert world.lane_s < t.s[1] - 0.5 * (t.length[1] + 4.5)  # behind the car

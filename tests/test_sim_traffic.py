@@ -8,7 +8,7 @@ import pytest
 from mtlfd.sim.pedestrians import PedestrianParams, Pedestrians, build_sidewalk_graph
 from mtlfd.sim.state import RED, YELLOW, Agents
 from mtlfd.sim.town import build_grid_town
-from mtlfd.sim.traffic import FAR_M, Traffic, TrafficParams
+from mtlfd.sim.traffic import FAR_M, HEAD_ON_M, Traffic, TrafficParams
 
 DT = 1.0 / 12.0
 
@@ -28,6 +28,13 @@ def _run(town, tr: Traffic, seconds: float, lights=None):
         tr.step(DT, states, np.full(len(tr.s), FAR_M), drive_ego=True)
 
 
+def _run_npcs(town, tr: Traffic, seconds: float):
+    """Steps the NPCs only (the ego's row stands where the test put it), on all-green lights."""
+    lights = (np.zeros(town.n_lanes, np.int8), np.zeros(town.n_lanes, bool))
+    for _ in range(int(seconds / DT)):
+        tr.step(DT, lights, np.full(len(tr.s), FAR_M))
+
+
 def test_follower_stops_behind_a_stopped_leader(town):
     tr = _traffic(town, 2, sudden_stop_rate=(0.0, 0.0))
     lane = int(town.road_lane_ids[0])
@@ -40,6 +47,21 @@ def test_follower_stops_behind_a_stopped_leader(town):
     gaps = np.diff(np.sort(tr.s)) - 0.5 * (tr.length[:-1] + tr.length[1:])
     assert tr.v[[0, 2]].max() < 0.2 and tr.s[1] == 40.0
     assert gaps.min() > 0.5  # stopped with a gap, no overlap
+
+
+@pytest.mark.parametrize("head_on", [True, False])
+def test_an_npc_stops_short_of_the_ego_facing_it_in_its_lane(town, head_on):
+    """An overtaking ego stuck in the opposite lane gets room to swing back; a leader gets the usual gap."""
+    tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
+    lane = int(town.road_lane_ids[0])
+    tr.lane[:], tr.s[:], tr.v[:] = lane, [60.0, 10.0], [0.0, 8.0]
+    tr.next_lane = tr._choose_next(tr.lane)
+    tr.ego_on_route = not head_on  # the world sets it False while the ego drives in the opposite lane
+    _run_npcs(town, tr, 15.0)
+    gap = tr.s[0] - tr.s[1] - 0.5 * (tr.length[0] + tr.length[1])
+    assert tr.v[1] < 0.2 and tr.s[0] == 60.0
+    # Swinging back one lane at full lock takes ~10 m of road ahead.
+    assert (gap > max(HEAD_ON_M, 10.0)) if head_on else (0.5 < gap < 5.0)
 
 
 def test_vehicles_stop_at_a_red_light(town):

@@ -35,7 +35,7 @@ KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
 
 #: Bumped whenever the expert drives differently for the same seed; ``expert.version`` in the sim
 #: config (and so the dataset card) names it, and a config naming another version is refused.
-EXPERT_VERSION = 4
+EXPERT_VERSION = 5
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
 QUEUE_GAP_M = 20.0
@@ -260,10 +260,15 @@ class RuleBasedExpert:
         head, count = self._queue_head(world)
         if head < 1 or count > MAX_QUEUE or t.gap[0] > max(OVERTAKE_LOOK_M, 2.0 * world.ego.speed):
             return None
-        slow = t.stop_timer[head] > 0 or t.v[head] < SLOW_FRACTION * town.speed_limit[lane]
+        slow_v = SLOW_FRACTION * town.speed_limit[lane]
+        slow = t.stop_timer[head] > 0 or t.v[head] < slow_v
         # Held: something close ahead of the head (a stop line, a light, a pedestrian, a car on the
-        # next lane) or the head stands near the junction -- then it is a queue to wait in.
-        held = t.gap[head] < QUEUE_GAP_M or town.length[lane] - t.s[head] < 45.0
+        # next lane), the head stands near the junction, or the next car ahead on the lane is also
+        # stopped or crawling (a queue at a light with a gap in it, which moves off as one) -- then
+        # it is a queue to wait in. Passing one left the ego beside it with no slot to return to.
+        ahead = int(t.leader[head])
+        queued_ahead = ahead >= 1 and t.lane[ahead] == lane and t.v[ahead] < slow_v
+        held = t.gap[head] < QUEUE_GAP_M or town.length[lane] - t.s[head] < 45.0 or queued_ahead
         pass_m = float(t.s[head] + 0.5 * t.length[head] - world.lane_s + 1.5 * LENGTH_M + RETURN_M)
         if not slow or held or town.length[lane] - world.lane_s < pass_m + 20.0:
             return None
@@ -303,9 +308,12 @@ class RuleBasedExpert:
         t, town = world.traffic, world.town
         if not world.in_opposite_lane:
             return float(t.gap[0]), float(t.lead_v[0])
-        # From the opposite lane the ego asks for no admission: its line stands.
+        # From the opposite lane the ego asks for no admission: its line stands. A car driving
+        # beside it counts as ahead (a negative gap): the ego drops back to merge in behind it,
+        # instead of running abreast of it, never clear to return, to the end of the block.
         gap, speed = float(town.length[world.lane] - world.lane_s - 1.0 - 0.5 * LENGTH_M), 0.0
-        rows = np.flatnonzero((t.lane == world.lane) & (t.s > world.lane_s))
+        beside = t.s + 0.5 * (t.length + LENGTH_M) + 2.0 > world.lane_s
+        rows = np.flatnonzero((t.lane == world.lane) & ((t.s > world.lane_s) | (beside & (t.v > 1.0))))
         rows = rows[rows > 0]
         if len(rows):
             k = rows[np.argmin(t.s[rows])]

@@ -45,6 +45,11 @@ MOUTH_M = 8.0
 #: stop comfortably; slower, it is pulling away from the line and goes on.
 YELLOW_REVOKE_MS = 2.0
 
+#: Metres of extra standstill gap an NPC keeps to the ego when the ego faces it in its lane (an
+#: overtake that could not return in time): the room the ego needs to swing back into its own lane.
+#: Closing up bumper to bumper left both waiting for each other until the episode ended ``stuck``.
+HEAD_ON_M = 15.0
+
 #: Car colours (RGB) NPCs are painted with.
 PALETTE = np.array(
     [[200, 30, 30], [30, 60, 200], [230, 230, 230], [40, 40, 40], [120, 120, 130], [220, 180, 30],
@@ -253,6 +258,7 @@ class Traffic:
         )
         gap = np.where(has, gap, FAR_M)
         leader, gap = self._diverging_leaders(tail, first_id, leader, gap)
+        gap = np.where((leader == 0) & ~self.ego_on_route, gap - HEAD_ON_M, gap)
         lead_v = np.where(leader >= 0, self.v[np.maximum(leader, 0)], 0.0)
         # Stop line: a vehicle not admitted stops 1 m before the end of a road lane.
         line = np.where(
