@@ -11,7 +11,7 @@ from mtlfd.plugins import load_builtins
 from mtlfd.registries import EXPERTS
 from mtlfd.sim.affordances import affordances
 from mtlfd.sim.config import SimConfig
-from mtlfd.sim.dynamics import EgoState
+from mtlfd.sim.dynamics import LENGTH_M, EgoState
 from mtlfd.sim.expert import BACK, EXPERT_VERSION, KEEP
 from mtlfd.sim.noise import DartNoise, NoiseParams
 from mtlfd.sim.rollout import demonstrate
@@ -36,9 +36,10 @@ def test_every_lane_reaches_every_other_for_many_seeds():
             assert len(seen) == town.n_lanes
 
 
-def _behind_a_broken_down_car() -> World:
-    """The ego at 10 m along its first route lane at 3 m/s; one NPC stopped for good at 35 m on it."""
-    world = World(SimConfig.from_mapping({**LONG, "n_vehicles": 1, "n_pedestrians": 0}), seed=0)
+def _behind_a_broken_down_car(n_vehicles: int = 1) -> World:
+    """The ego at 10 m along its first route lane at 3 m/s; one NPC stopped for good at 35 m on it
+    (any others are left where the world put them)."""
+    world = World(SimConfig.from_mapping({**LONG, "n_vehicles": n_vehicles, "n_pedestrians": 0}), seed=0)
     lane = int(world.route.lanes[0])
     ln = world.town.lanes[lane]
     x, y = ln.position(10.0, 0.0)
@@ -66,6 +67,28 @@ def test_expert_overtakes_a_stopped_car_through_the_opposite_lane():
     assert expert.overtakes == 1
     assert min(lateral) < -2.0  # it used the opposite lane
     assert world.route_index > 0 or world.lane_s > 35.0 + 8.0  # and got past
+
+
+def test_expert_does_not_swing_out_into_a_car_standing_beside_it_in_the_opposite_lane():
+    """A car waiting at its line in the opposite lane, its centre just behind the ego's, is not behind
+    the ego yet: the ego starts to swing out only with its rear past that car's (swinging out with
+    them side by side, the ego ran into one)."""
+    world = _behind_a_broken_down_car(n_vehicles=2)
+    t, town = world.traffic, world.town
+    opp = int(town.opposite[world.route.lanes[0]])
+    t.lane[2], t.s[2], t.v[2], t.stop_timer[2] = opp, town.length[opp] - 10.0 + 1.0, 0.0, 1e9
+    world.refresh()
+    its_rear = 10.0 - 1.0 + 0.5 * t.length[2]  # along the ego's lane
+    expert = EXPERTS.build({"type": "rule_based"})
+    for _ in range(30 * 6):
+        controls = expert(world)
+        if expert.manoeuvre != KEEP:
+            assert world.lane_s - 0.5 * LENGTH_M > its_rear
+        for _ in range(2):
+            assert not world.step(controls, 1 / 12).collision
+        if world.route_index > 0 or world.lane_s > 60.0:
+            break
+    assert expert.overtakes == 1
 
 
 def test_expert_waits_behind_a_stopped_car_when_overtaking_is_off():

@@ -35,7 +35,7 @@ KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
 
 #: Bumped whenever the expert drives differently for the same seed; ``expert.version`` in the sim
 #: config (and so the dataset card) names it, and a config naming another version is refused.
-EXPERT_VERSION = 5
+EXPERT_VERSION = 6
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
 QUEUE_GAP_M = 20.0
@@ -329,7 +329,10 @@ class RuleBasedExpert:
         if opp < 0:
             return FAR_M, 0.0
         ego_opp_s = town.length[opp] - world.lane_s
-        rows = np.flatnonzero((t.lane == opp) & (t.s < ego_opp_s))
+        # A car still beside the ego counts too (a negative gap): swinging out into one standing at
+        # its line, its centre just behind the ego's, was a collision.
+        reach = 0.5 * (t.length + LENGTH_M) + 1.0
+        rows = np.flatnonzero((t.lane == opp) & (t.s < ego_opp_s + reach))
         rows = rows[rows > 0]
         gap, speed = FAR_M, 0.0
         if len(rows):
