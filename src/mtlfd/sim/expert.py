@@ -15,7 +15,9 @@
   pedestrian holds and that is not near the junction, at whatever speed the ego has, it pulls into
   the opposite lane when the oncoming gap exceeds the pass distance plus what the oncoming car
   drives in the pass time (a time-gap test at the closing speed), with room to return before the
-  junction; it passes at the speed the gap allows and returns 8 m past the queue's head.
+  junction; it passes at the speed the gap allows and returns 8 m past the queue's head, dropping
+  back behind a car that drives beside it. A queue whose head has another stopped car ahead of it
+  is one to wait in, and a car still beside the ego in the opposite lane blocks the swing out.
 """
 
 from __future__ import annotations
@@ -323,7 +325,8 @@ class RuleBasedExpert:
         return gap, speed
 
     def _oncoming(self, world: World) -> tuple[float, float]:
-        """(metres, -its speed) of the nearest vehicle ahead in the opposite lane (closing = negative)."""
+        """(metres, -its speed) of the nearest vehicle ahead of or beside the ego in the opposite lane
+        (closing = negative; a car beside it gives a negative gap)."""
         t, town = world.traffic, world.town
         opp = town.opposite[world.lane]
         if opp < 0:
