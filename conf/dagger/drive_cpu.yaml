@@ -38,7 +38,8 @@ dagger:
   # three iterations left it at 0.5 x the expert's success on the town slice; two more of beta 0 follow
   beta: [1.0, 0.5, 0.25, 0.0, 0.0, 0.0]
   # 16 rollouts and 1800 steps per iteration (was 12 and 1200: tiny suite 21/30 -> 28/30, town slice
-  # 12/18 -> 14/18 on unseen seeds at training seed 0; seed 1: 24/30 and 12/18; 35-43 min wall on
+  # 12/18 -> 14/18 on unseen seeds at training seed 0; seeds 1, 2, 3: 24, 17, 29 of 30 and 12, 8, 13 of
+  # 18 (docs/benchmark.md: it drives in 3 of 4 training seeds); 35-43 min wall run alone on
   # 2 cores; docs/benchmark.md)
   steps: [3000, 1800, 1800, 1800, 1800, 1800]
   episodes: 16
