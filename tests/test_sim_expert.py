@@ -184,8 +184,14 @@ def _behind_a_queue_at_a_red_light(gap_in_queue: bool = False) -> tuple[World, f
     return world, length
 
 
-def test_a_stopped_queue_at_a_red_light_is_not_overtaken():
-    world, length = _behind_a_queue_at_a_red_light()
+@pytest.mark.parametrize(
+    "gap_in_queue, last_car_s, back_m",
+    [(False, 13.0, 10.0), (True, 60.0, 12.0)],  # behind the queue; behind its tail, 40 m short of it
+)
+def test_a_stopped_queue_at_a_red_light_is_not_overtaken(gap_in_queue, last_car_s, back_m):
+    """Nor is the stopped tail of one with a gap in it: the queue moves off as one at green, and an
+    ego beside it has no slot to return to (it ended standing head-on with oncoming cars)."""
+    world, length = _behind_a_queue_at_a_red_light(gap_in_queue)
     expert = EXPERTS.build({"type": "rule_based"})
     for _ in range(6 * 10):
         controls = expert(world)
@@ -193,21 +199,7 @@ def test_a_stopped_queue_at_a_red_light_is_not_overtaken():
             assert not world.step(controls, 1 / 12).collision
         assert expert.manoeuvre == KEEP and world.lateral > -1.0
     assert world.lights[world.route.lanes[1]] == RED and world.ego.speed < 0.2  # it waits in the queue
-    assert length - 13.0 - 10.0 < world.lane_s < length - 13.0 - 4.0
-
-
-def test_the_stopped_tail_of_a_queue_at_a_red_light_is_not_overtaken():
-    """A gap in a queue does not make its tail a car to pass: the queue moves off as one at green,
-    and an ego beside it has no slot to return to (it ended standing head-on with oncoming cars)."""
-    world, length = _behind_a_queue_at_a_red_light(gap_in_queue=True)
-    expert = EXPERTS.build({"type": "rule_based"})
-    for _ in range(6 * 10):
-        controls = expert(world)
-        for _ in range(2):
-            assert not world.step(controls, 1 / 12).collision
-        assert expert.manoeuvre == KEEP and world.lateral > -1.0
-    assert world.lights[world.route.lanes[1]] == RED and world.ego.speed < 0.2
-    assert length - 60.0 - 12.0 < world.lane_s < length - 60.0 - 4.0  # it waits behind the tail
+    assert length - last_car_s - back_m < world.lane_s < length - last_car_s - 4.0
 
 
 def test_a_returning_ego_drops_back_behind_a_car_driving_beside_it():
