@@ -124,6 +124,21 @@ def test_aggregate_averages_within_seed_then_over_seeds() -> None:
         aggregate([])
 
 
+def test_count_intervals_never_go_below_zero() -> None:
+    # one collision in five episodes on one seed each: a t-interval over the seeds reads
+    # 0.2 [-0.355, 0.755]; the bootstrap over episodes stays within the counts' range
+    def row(seed: int, collided: bool) -> dict[str, object]:
+        metrics = EpisodeMetrics()
+        metrics.add(StepFacts(dt=1.0, speed=1.0, distance=1.0, collision="vehicle" if collided else None))
+        return {"seed": seed, "task": "straight", "traffic": "regular", "town": "train", **metrics.scores()}
+
+    overall = aggregate([row(seed, seed == 0) for seed in range(5)])[-1]
+    for key in ("collision_vehicle", "infractions_per_km"):
+        stat = overall[key]
+        assert stat["mean"] - stat["ci95"] < 0.0  # what the t-interval would have shown
+        assert 0.0 <= stat["low"] <= stat["mean"] <= stat["high"]
+
+
 def test_rate_intervals_stay_inside_unit_interval() -> None:
     # the t-interval over three seeds of 0/1 outcomes reads 0.667 +- 1.434; Wilson stays in [0, 1]
     assert mean_ci95([1.0, 1.0, 0.0])[1] == pytest.approx(1.434, abs=1e-3)

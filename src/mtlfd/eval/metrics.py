@@ -263,9 +263,10 @@ def aggregate(
     Each episode row holds its ``seed``, the ``group_by`` keys and the :data:`SCORE_KEYS`. Episodes are
     first averaged within a seed, then the per-seed means are averaged; ``ci95`` is the t-interval
     half-width over seeds (the seeds are the independent repetitions). ``low`` / ``high`` are the
-    interval to show: Wilson over episodes for 0/1 outcomes (:data:`BINARY_KEYS`), a bootstrap over
-    episodes for [0, 1] scores (:data:`BOUNDED_KEYS`) — both stay inside [0, 1], where a t-interval
-    over three seeds gives nonsense such as 0.667 ± 1.434 — and ``mean ± ci95`` for the rest.
+    interval to show: Wilson over episodes for 0/1 outcomes (:data:`BINARY_KEYS`) and a percentile
+    bootstrap over episodes for every other score. Both stay inside the values' range: a [0, 1]
+    score keeps a [0, 1] interval and a count or a speed a non-negative one, where a t-interval over
+    a few seeds gives nonsense such as 0.667 ± 1.434 or a collision rate of 0.2 [-0.355, 0.755].
 
     Returns:
         One row per group (plus a final ``"all"`` row): the group keys, ``n_seeds``, ``n_episodes`` and
@@ -297,10 +298,8 @@ def _seed_stats(rows: Sequence[Mapping[str, object]]) -> dict[str, object]:
         values = [float(r[key]) for r in rows]
         if key in BINARY_KEYS:
             low, high = wilson_interval(sum(values), len(values))
-        elif key in BOUNDED_KEYS:
-            low, high = bootstrap_interval(values)
         else:
-            low, high = mean - half, mean + half
+            low, high = bootstrap_interval(values)
         stats[key] = {"mean": mean, "ci95": half, "low": low, "high": high}
     return stats
 

@@ -327,8 +327,8 @@ def write_results(
     js.write_text(json.dumps(results, indent=2, default=_json_default))
     title = f"# Closed loop: {results['policy']} on suite `{results['suite']}`\n\n"
     note = (
-        f"\nmean [95% CI]: Wilson (success) or bootstrap ([0, 1] scores) over episodes, t over seeds "
-        f"otherwise; {len(results['episodes'])} episodes, {results['wall_s']:.0f} s wall.\n"
+        f"\nmean [95% CI]: Wilson (success) or percentile bootstrap (other scores) over episodes; "
+        f"{len(results['episodes'])} episodes, {results['wall_s']:.0f} s wall.\n"
     )
     md.write_text(title + markdown_table(results) + note)
     return js, md
