@@ -194,7 +194,8 @@ def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
 
 #: Scores that are 0/1 outcomes per episode: their interval is Wilson's over episodes.
 BINARY_KEYS: tuple[str, ...] = ("success",)
-#: Scores in [0, 1] per episode: their interval is a percentile bootstrap over episodes.
+#: Scores in [0, 1] per episode, shown as rates (their interval, like every non-binary score's, is a
+#: percentile bootstrap over episodes: :func:`episode_interval`).
 BOUNDED_KEYS: tuple[str, ...] = (
     "route_completion",
     "driving_score",
@@ -232,6 +233,15 @@ def bootstrap_interval(values: Sequence[float], resamples: int = 2000, seed: int
     means = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
     low, high = np.quantile(means, [0.025, 0.975])
     return float(low), float(high)
+
+
+def episode_interval(key: str, values: Sequence[float]) -> tuple[float, float]:
+    """The 95% interval shown for score ``key`` over its per-episode ``values``: Wilson's for 0/1
+    outcomes (:data:`BINARY_KEYS`), a percentile bootstrap for every other score. Both stay inside
+    the values' range, so rates stay in [0, 1] and counts or speeds non-negative."""
+    if key in BINARY_KEYS:
+        return wilson_interval(sum(values), len(values))
+    return bootstrap_interval(values)
 
 
 def paired_difference(a: Sequence[float], b: Sequence[float]) -> dict[str, float]:
@@ -295,11 +305,7 @@ def _seed_stats(rows: Sequence[Mapping[str, object]]) -> dict[str, object]:
     for key in SCORE_KEYS:
         per_seed = [float(np.mean([float(r[key]) for r in members])) for members in by_seed.values()]
         mean, half = mean_ci95(per_seed)
-        values = [float(r[key]) for r in rows]
-        if key in BINARY_KEYS:
-            low, high = wilson_interval(sum(values), len(values))
-        else:
-            low, high = bootstrap_interval(values)
+        low, high = episode_interval(key, [float(r[key]) for r in rows])
         stats[key] = {"mean": mean, "ci95": half, "low": low, "high": high}
     return stats
 
@@ -327,6 +333,7 @@ __all__ = [
     "StepFacts",
     "aggregate",
     "bootstrap_interval",
+    "episode_interval",
     "episode_row",
     "format_interval",
     "mean_ci95",

@@ -38,10 +38,9 @@ import numpy as np
 from mtlfd.eval.metrics import (
     BINARY_KEYS,
     BOUNDED_KEYS,
-    bootstrap_interval,
+    episode_interval,
     mean_ci95,
     paired_difference,
-    wilson_interval,
 )
 from mtlfd.names import CONTROLS, PRIMITIVES
 
@@ -427,10 +426,7 @@ def _pooled_interval(members: Sequence[Job], key: str) -> tuple[float, float, fl
     values = [float(e[key]) for j in members for e in j.episodes if key in e]
     if not values or key not in (*BINARY_KEYS, *BOUNDED_KEYS):
         return None
-    if key in BINARY_KEYS:
-        low, high = wilson_interval(sum(values), len(values))
-    else:
-        low, high = bootstrap_interval(values)
+    low, high = episode_interval(key, values)
     return float(np.mean(values)), low, high
 
 
