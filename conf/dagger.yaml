@@ -31,3 +31,7 @@ dagger:
   # expert would drive (null: the policy drives until a collision / off-road ends the episode)
   safety: {max_lateral_m: 1.0, stall_s: 2.0, stall_speed_ms: 0.5, go_throttle: 0.2, takeover_s: 3.0}
   start: null  # a trained checkpoint to use as iteration 0's policy instead of training one
+  # which iteration ships as RUN/policy.ckpt (mtlfd.dagger.select): null = the last one, or
+  # {first: K, suites: {name: [mtlfd-evaluate overrides], ...}}: iterations K.. are scored closed-loop on
+  # those suites (seeds the final evaluation does not use) and the one with the most successes ships
+  select: null

@@ -4,30 +4,20 @@ lost episode, finished rollouts kept as they were, iteration 0 not trained again
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from fixtures_data import SMALL_CAMERA
+from fixtures_dagger import tiny_dagger_command
 
 from mtlfd.dagger import collect
 from mtlfd.data import store
 
 pytestmark = pytest.mark.slow
-
-
-def _command(run: Path) -> list[str]:
-    return [
-        sys.executable, "-m", "mtlfd.cli.dagger", f"hydra.run.dir={run}", f"data.path={run.parent / 'demos'}",
-        f"++sim.sensors.rgb={SMALL_CAMERA}", "data.generate.episodes=4", "data.generate.max_frames=40",
-        "data.generate.frames=null", "dagger.beta=[1.0,0.5]", "dagger.steps=[10,6]", "dagger.episodes=3",
-        "dagger.max_frames=30", "dagger.workers=1", "suite.cells=[[straight,empty]]", "suite.seeds=[0]",
-        "trainer.val_check_interval=5", "trainer.enable_progress_bar=false", "model.feature_dim=64",
-    ]  # fmt: skip
 
 
 def _wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 900.0) -> None:
@@ -43,7 +33,9 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 900.0) -> N
 def test_killed_run_resumes_at_the_same_iteration(tmp_path: Path) -> None:
     run = tmp_path / "run"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
-    proc = subprocess.Popen(_command(run), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        tiny_dagger_command(run), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     first = run / "data" / store.EPISODES / "ep_010000"
     _wait_for(first, proc)  # iteration 1 is recording its rollouts
     proc.send_signal(signal.SIGKILL)
@@ -52,7 +44,7 @@ def test_killed_run_resumes_at_the_same_iteration(tmp_path: Path) -> None:
     assert 1 <= len(kept) < 3, "the kill should land while iteration 1 records"
     trained_at = (run / "iter_0/train/summary.json").stat().st_mtime_ns
 
-    done = subprocess.run(_command(run), env=env, capture_output=True, text=True, timeout=1800)
+    done = subprocess.run(tiny_dagger_command(run), env=env, capture_output=True, text=True, timeout=1800)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "mtlfd-dagger: policy (iteration 1) succeeded" in done.stdout
 
@@ -69,3 +61,6 @@ def test_killed_run_resumes_at_the_same_iteration(tmp_path: Path) -> None:
     rows = list(csv.DictReader((run / "iterations.csv").open()))
     assert [r["iteration"] for r in rows] == ["0", "1"] and rows[1]["episodes_added"] == "3"
     assert (run / "iterations.png").is_file()
+    shipped = run / "iter_1/train/checkpoints/last.ckpt"  # no dagger.select: the last iteration ships
+    assert (run / "policy.ckpt").read_bytes() == shipped.read_bytes()
+    assert json.loads((run / "selected.json").read_text())["iteration"] == 1

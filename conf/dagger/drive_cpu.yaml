@@ -26,9 +26,10 @@ model:
   feature_dim: 256
 trainer:
   val_check_interval: 400
-# scored in the loop on a small slice of the town suite (6 episodes); the full evaluation comes after
+# scored in the loop on a small slice of the town suite (6 episodes, seeds apart from the selection
+# suites'); the full evaluation comes after
 suite:
-  seeds: [0]
+  seeds: [1]
   episodes: 1
   cells:
     - [straight, empty]
@@ -45,4 +46,13 @@ dagger:
   episodes: 16
   max_frames: 600
   workers: 2
-  evaluate: false  # only the last iteration is scored in the loop (time budget)
+  evaluate: false  # only the shipped iteration is scored on the suite (time budget)
+  # ship the iteration that drives best on a slice of both suites, not the last one: one iteration can
+  # move the tiny suite from 28/30 to 18/30 (docs/benchmark.md, "Why the training seeds spread");
+  # iterations 2-5 x 18 episodes, ~8 min. Seeds apart from the in-loop suite's and the final evaluation's.
+  select:
+    first: 2
+    suites:
+      tiny: [suite=tiny, "suite.seeds=[0,1]"]
+      town: [suite=town, "suite.seeds=[0]", suite.episodes=1,
+             "suite.cells=[[straight,empty],[one_turn,empty],[navigation_dynamic,regular]]"]

@@ -27,6 +27,7 @@ def preflight(cfg: DictConfig) -> None:
             suite, a start checkpoint that cannot drive the demonstrations' camera).
     """
     from mtlfd.dagger.loop import DaggerConfig
+    from mtlfd.dagger.select import compose_suites
     from mtlfd.plugins import load_all
     from mtlfd.registries import SUITES
     from mtlfd.training.train import validate_config
@@ -38,6 +39,10 @@ def preflight(cfg: DictConfig) -> None:
     suite = SUITES.build(OmegaConf.to_container(cfg.suite, resolve=True), sim=sim)
     if len(suite) == 0:
         raise ValueError(f"suite '{suite.name}' has no episodes")
+    if settings.select is not None:
+        for name, composed in compose_suites(settings.select).items():
+            if len(SUITES.build(composed["suite"], sim=composed["sim"])) == 0:
+                raise ValueError(f"dagger.select.suites.{name} has no episodes")
     if settings.start:
         check_start_camera(settings.start, sim["sensors"]["rgb"])
 
@@ -61,26 +66,40 @@ def check_start_camera(checkpoint: str, camera: Mapping[str, Any]) -> None:
             )
 
 
+def shipped_row(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The row of the iteration the run ships (``RUN/policy.ckpt``)."""
+    return next(r for r in rows if r.get("shipped"))
+
+
 def headline(rows: list[dict[str, Any]], run: Path) -> str:
-    """One line: the last iteration's success next to the expert's on the same episodes, and the report."""
+    """One line: the shipped iteration's success next to the expert's on the same episodes, how it was
+    chosen, and the report."""
     import json
 
     from mtlfd.dagger.report import expert_counts
 
     expert = json.loads((run / "expert_eval" / "closed_loop.json").read_text())
     wins, n = expert_counts(expert)
-    last = rows[-1]
+    row = shipped_row(rows)
+    picked = ""
+    if row.get("selection_episodes"):
+        scored = [r["iteration"] for r in rows if r.get("selection_episodes")]
+        picked = (
+            f" (picked from iterations {scored[0]}-{scored[-1]} by "
+            f"{row['selection_successes']}/{row['selection_episodes']} on the selection suites)"
+        )
     return (
-        f"mtlfd-dagger: policy (iteration {last['iteration']}) succeeded "
-        f"{last['successes']}/{last['episodes']}, "
-        f"the expert {wins}/{n} on the same episodes; route completion {last['route_completion']:.2f}; "
-        f"report: {run / 'iterations.md'}"
+        f"mtlfd-dagger: policy (iteration {row['iteration']}) succeeded "
+        f"{row['successes']}/{row['episodes']}, "
+        f"the expert {wins}/{n} on the same episodes; "
+        f"route completion {row['route_completion']:.2f}{picked}; "
+        f"policy: {run / 'policy.ckpt'}; report: {run / 'iterations.md'}"
     )
 
 
 def task(cfg: DictConfig) -> float:
     """Checks everything (bad input: one sentence, exit code 2), runs or resumes the loop, prints the
-    headline; returns the last iteration's success rate."""
+    headline; returns the shipped iteration's success rate."""
     from mtlfd.dagger.loop import DaggerRun
 
     with checking():
@@ -88,7 +107,7 @@ def task(cfg: DictConfig) -> float:
     run = Path(HydraConfig.get().runtime.output_dir)
     rows = DaggerRun(cfg, run, progress=bool(cfg.trainer.get("enable_progress_bar", True)))()
     print(headline(rows, run))
-    return float(rows[-1]["success"])
+    return float(shipped_row(rows)["success"])
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -4,7 +4,9 @@ Iteration 0 is behaviour cloning on the demonstrations (expert driving with DART
 ``k >= 1`` rolls out iteration ``k-1``'s policy with ``beta[k]`` (see :mod:`mtlfd.dagger.actor`),
 records every visited frame with the expert's clean action as its label into the aggregate, then
 trains on the aggregate (fine-tuning iteration ``k-1``'s weights, or from scratch) and evaluates the
-new policy closed-loop on the suite.
+new policy closed-loop on the suite. After the last iteration the run ships one checkpoint as
+``RUN/policy.ckpt``: the last iteration's, or with ``dagger.select`` the one that drives best on the
+selection suites (:mod:`mtlfd.dagger.select`), and scores it on the suite.
 
 Every phase leaves its result on disk and is skipped when its result is there, so a killed run
 continues where it stopped when the same command is run again on the same run folder:
@@ -12,7 +14,7 @@ continues where it stopped when the same command is run again on the same run fo
 * rollouts: finished episodes are kept, the missing ones are recorded (atomic episode writes);
 * training: resumes from the iteration's ``last.ckpt`` (``ckpt_path=last``); done when ``summary.json``
   is written;
-* evaluation: done when ``closed_loop.json`` is written.
+* evaluation and selection scores: done when their ``closed_loop.json`` is written.
 
 The run folder holds ``iterations.csv`` / ``iterations.md`` / ``iterations.png`` (frames added, val
 control MSE, closed-loop success and route completion per iteration), refreshed after every phase.
@@ -21,6 +23,7 @@ control MSE, closed-loop success and route completion per iteration), refreshed 
 from __future__ import annotations
 
 import copy
+import functools
 import json
 import logging
 import math
@@ -32,6 +35,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from mtlfd.dagger import collect
+from mtlfd.dagger import select as selection
 from mtlfd.dagger.actor import Safety
 
 log = logging.getLogger(__name__)
@@ -57,8 +61,9 @@ class DaggerConfig:
         drive: ``last`` or ``best``: the checkpoint that drives and is scored.
         workers: parallel rollout / evaluation processes.
         safety: takeover rules (``None`` = the policy drives until the env ends the episode).
-        evaluate: score every iteration closed-loop on the suite (else only the last one).
+        evaluate: score every iteration closed-loop on the suite (else only the shipped one).
         start: a trained checkpoint used as iteration 0's policy instead of training one.
+        select: which iteration to ship (``None``: the last; see :mod:`mtlfd.dagger.select`).
     """
 
     beta: tuple[float, ...]
@@ -72,6 +77,7 @@ class DaggerConfig:
     safety: Safety | None
     evaluate: bool = True
     start: str | None = None
+    select: selection.SelectConfig | None = None
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> DaggerConfig:
@@ -123,6 +129,7 @@ class DaggerConfig:
             safety=None if safety is None else Safety(**dict(safety)),
             evaluate=bool(cfg.get("evaluate", True)),
             start=str(start) if start else None,
+            select=selection.SelectConfig.from_mapping(cfg.get("select"), len(beta)),
         )
 
 
@@ -213,15 +220,59 @@ class DaggerRun:
 
     def evaluate(self, k: int | None) -> dict[str, Any]:
         """Scores iteration ``k``'s policy (``None``: the expert) on the suite (kept in closed_loop.json)."""
+        suite = {
+            "suite": OmegaConf.to_container(self.cfg.suite, resolve=True),
+            "sim": OmegaConf.to_container(self.cfg.sim, resolve=True),
+        }
+        return self._closed_loop(k, suite, self.run / ("expert_eval" if k is None else f"iter_{k}/eval"))
+
+    @functools.cached_property
+    def selection_suites(self) -> dict[str, dict[str, Any]]:
+        """The composed selection suites (name -> ``{"suite", "sim"}``; empty without ``dagger.select``)."""
+        select = self.settings.select
+        return {} if select is None else selection.compose_suites(select)
+
+    def score_for_selection(self, k: int) -> selection.Candidate:
+        """Scores iteration ``k`` on every selection suite (``RUN/iter_k/select/<name>/``), pooled."""
+        results = [
+            self._closed_loop(k, suite, self.iteration_dir(k) / "select" / name)
+            for name, suite in self.selection_suites.items()
+        ]
+        return selection.score(k, results)
+
+    def ship(self) -> int:
+        """Picks the iteration to ship, copies its checkpoint to ``RUN/policy.ckpt`` and writes
+        ``RUN/selected.json``; returns the iteration."""
+        import shutil
+
+        s, last = self.settings, len(self.settings.beta) - 1
+        if s.select is None:
+            chosen, candidates, rule = last, [], "the last iteration (dagger.select is null)"
+        else:
+            candidates = [self.score_for_selection(k) for k in s.select.candidates(last + 1)]
+            chosen = selection.pick(candidates).iteration
+            rule = (
+                "the most successes on the selection suites "
+                f"({', '.join(s.select.suites)}), then route completion, then the later iteration"
+            )
+        source, shipped = self.checkpoint(chosen), self.run / "policy.ckpt"
+        partial = shipped.with_suffix(".ckpt.partial")
+        shutil.copyfile(source, partial)
+        partial.replace(shipped)  # atomic: a kill never leaves half a policy.ckpt
+        record = selection.record(chosen, candidates, str(source), rule)
+        (self.run / "selected.json").write_text(json.dumps(record, indent=2) + "\n")
+        return chosen
+
+    def _closed_loop(self, k: int | None, suite: Mapping[str, Any], out: Path) -> dict[str, Any]:
+        """Scores iteration ``k``'s policy (``None``: the expert) on ``suite`` (``{"suite", "sim"}``)
+        into ``out/closed_loop.json``, or reads it when it is there."""
         from mtlfd.cli.evaluate import evaluate
 
-        out = self.run / ("expert_eval" if k is None else f"iter_{k}/eval")
         result = out / "closed_loop.json"
         if not result.is_file():
             evaluate(
                 {
-                    "suite": OmegaConf.to_container(self.cfg.suite, resolve=True),
-                    "sim": OmegaConf.to_container(self.cfg.sim, resolve=True),
+                    **suite,
                     "policy": "expert",
                     "checkpoint": None if k is None else str(self.checkpoint(k)),
                     "expert": None,
@@ -243,16 +294,23 @@ class DaggerRun:
 
         data_dir, val_dir = self.prepare()
         expert = self.evaluate(None)
-        last = len(self.settings.beta) - 1
-        for k in range(len(self.settings.beta)):
+        s, last = self.settings, len(self.settings.beta) - 1
+        for k in range(last + 1):
             if k > 0:
                 self.rollouts(k, data_dir)
             summary = self.train(k, data_dir, val_dir)
-            if self.settings.evaluate or k == last:
+            if s.evaluate:
                 self.evaluate(k)
+            if s.select is not None and k >= s.select.first:
+                self.score_for_selection(k)
             self.rows = self._rows(data_dir, k)
             write_table(self.rows, self.run, expert)
             log.info("dagger iteration %d done: %s", k, summary.get("last_checkpoint"))
+        shipped = self.ship()
+        self.evaluate(shipped)
+        self.rows = self._rows(data_dir, last, shipped)
+        write_table(self.rows, self.run, expert)
+        log.info("dagger ships iteration %d: %s", shipped, self.run / "policy.ckpt")
         return self.rows
 
     def _found(self, upto: int, relative: str) -> dict[int, dict[str, Any]]:
@@ -260,13 +318,27 @@ class DaggerRun:
         paths = {k: self.iteration_dir(k) / relative for k in range(upto + 1)}
         return {k: json.loads(p.read_text()) for k, p in paths.items() if p.is_file()}
 
-    def _rows(self, data_dir: Path, upto: int) -> list[dict[str, Any]]:
-        """One row per iteration up to ``upto``: data added, training, closed-loop scores."""
+    def _selection_scores(self, upto: int) -> dict[int, selection.Candidate]:
+        """The pooled selection scores of the iterations up to ``upto`` whose every suite is scored."""
+        if self.settings.select is None:
+            return {}
+        names = list(self.settings.select.suites)
+        scores = {}
+        for k in range(upto + 1):
+            found = [self.iteration_dir(k) / "select" / name / "closed_loop.json" for name in names]
+            if all(p.is_file() for p in found):
+                scores[k] = selection.score(k, [json.loads(p.read_text()) for p in found])
+        return scores
+
+    def _rows(self, data_dir: Path, upto: int, shipped: int | None = None) -> list[dict[str, Any]]:
+        """One row per iteration up to ``upto``: data added, training, selection and closed-loop scores,
+        and whether it is the shipped iteration."""
         summaries, closed = (
             self._found(upto, "train/summary.json"),
             self._found(upto, "eval/closed_loop.json"),
         )
         sources = collect.source_statistics(data_dir)
+        selected = self._selection_scores(upto)
         rows, total = [], 0
         for k in range(upto + 1):
             added = [r for r in sources if r["iteration"] == k]
@@ -282,6 +354,9 @@ class DaggerRun:
                 "takeovers": sum(r["takeovers"] for r in added),
                 "steps": 0 if (k == 0 and self.settings.start) else self.settings.steps[k],
                 "val_control_mse": (summaries.get(k, {}).get("metrics") or {}).get("val/control_mse"),
+                "selection_successes": selected[k].successes if k in selected else None,
+                "selection_episodes": selected[k].episodes if k in selected else None,
+                "shipped": k == shipped,
             }
             row.update(closed_scores(closed.get(k)))
             rows.append(row)

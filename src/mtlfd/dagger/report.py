@@ -13,8 +13,8 @@ from mtlfd.eval.metrics import wilson_interval
 #: Columns of ``iterations.csv``, in order.
 COLUMNS: tuple[str, ...] = (
     "iteration", "beta", "episodes_added", "frames_added", "frames_total", "policy_fraction", "takeovers",
-    "steps", "val_control_mse", "successes", "episodes", "success", "success_lo", "success_hi",
-    "route_completion", "driving_score",
+    "steps", "val_control_mse", "selection_successes", "selection_episodes", "successes", "episodes",
+    "success", "success_lo", "success_hi", "route_completion", "driving_score", "shipped",
 )  # fmt: skip
 
 
@@ -32,9 +32,11 @@ def _fmt(value: Any) -> str:
 
 
 def markdown(rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None = None) -> str:
-    """The table as markdown, success with its Wilson 95% interval, plus the expert's line."""
+    """The table as markdown, success with its Wilson 95% interval, then the shipped iteration and the
+    expert's line. The shipped iteration's number is bold; ``selection`` is its pooled score on the
+    selection suites (``dagger.select``)."""
     head = ["iter", "beta", "episodes +", "frames +", "frames", "policy share", "takeovers", "steps",
-            "val control MSE", "success", "route completion", "driving score"]  # fmt: skip
+            "val control MSE", "selection", "success", "route completion", "driving score"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for raw in rows:
         r = _with_interval(raw)
@@ -44,11 +46,18 @@ def markdown(rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None
             if r.get("episodes")
             else "–"
         )
-        cells = [r["iteration"], f"{float(r['beta']):g}", r["episodes_added"], r["frames_added"],
+        chosen = (
+            f"{r['selection_successes']}/{r['selection_episodes']}" if r.get("selection_episodes") else "–"
+        )
+        iteration = f"**{r['iteration']}**" if r.get("shipped") else r["iteration"]
+        cells = [iteration, f"{float(r['beta']):g}", r["episodes_added"], r["frames_added"],
                  r["frames_total"], r["policy_fraction"], r["takeovers"], r["steps"], r["val_control_mse"],
-                 success, r["route_completion"], r["driving_score"]]  # fmt: skip
+                 chosen, success, r["route_completion"], r["driving_score"]]  # fmt: skip
         lines.append("| " + " | ".join(_fmt(c) for c in cells) + " |")
     text = "\n".join(lines) + "\n"
+    shipped = [r["iteration"] for r in rows if r.get("shipped")]
+    if shipped:
+        text += f"\nShipped as `policy.ckpt`: iteration {shipped[0]} (`selected.json` says why).\n"
     if expert is not None:
         wins, n = expert_counts(expert)
         text += f"\nThe expert on the same episodes: {wins}/{n} successes.\n"
@@ -77,11 +86,14 @@ def plot(rows: Sequence[Mapping[str, Any]], path: Path, expert: Mapping[str, Any
     axes[1].set_title("val control MSE (fixed demo val set)")
     success = [_nan(r["success"]) for r in rows]
     axes[2].plot(ks, success, "o-", label="policy")
+    picked = [_ratio(r.get("selection_successes"), r.get("selection_episodes")) for r in rows]
+    if any(not math.isnan(v) for v in picked):
+        axes[2].plot(ks, picked, "s--", color="tab:green", label="selection suites")
     axes[2].fill_between(ks, [r["success_lo"] for r in rows], [r["success_hi"] for r in rows], alpha=0.2)
     if expert is not None:
         wins, n = expert_counts(expert)
         axes[2].axhline(wins / max(n, 1), color="k", ls="--", label="expert")
-        axes[2].legend(loc="lower right")
+    axes[2].legend(loc="lower right")
     axes[2].set_ylim(-0.02, 1.02)
     axes[2].set_title("closed-loop success (95% Wilson)")
     axes[3].plot(ks, [_nan(r["route_completion"]) for r in rows], "o-")
@@ -98,6 +110,11 @@ def plot(rows: Sequence[Mapping[str, Any]], path: Path, expert: Mapping[str, Any
 
 def _nan(value: Any) -> float:
     return math.nan if value is None else float(value)
+
+
+def _ratio(successes: Any, episodes: Any) -> float:
+    """``successes / episodes``, NaN when there are none (an iteration not scored)."""
+    return float(successes) / float(episodes) if episodes else math.nan
 
 
 def write_table(
