@@ -3,8 +3,9 @@
 1. ``mtlfd-generate``  expert demonstrations with DART noise in the tiny town (resumable);
 2. ``mtlfd-dagger``    behaviour cloning on them (iteration 0), then 3 DAgger iterations: the policy
                        drives, the privileged expert labels every frame it sees, the frames join the
-                       data and the policy is fine-tuned; the last iteration is scored closed-loop on the
-                       tiny suite next to the expert (``iterations.md`` / ``.png``);
+                       data and the policy is fine-tuned; the shipped iteration (``policy.ckpt``, the
+                       last one) is scored closed-loop on the tiny suite next to the expert
+                       (``iterations.md`` / ``.png``);
 3. ``mtlfd-evaluate``  the final policy once more with an overlay video of one episode.
 
 Each step is a subprocess running the public command line, so what runs here is what the README
@@ -44,7 +45,9 @@ def main() -> None:
     # iteration 0 needs the most: 300 steps never start the car (BC's inertia), 600 drive a little
     parser.add_argument("--steps", default="1200,600,600,600", help="training steps per DAgger iteration")
     parser.add_argument(
-        "--evaluate-all", action="store_true", help="score every iteration, not only the last (+~40 s each)"
+        "--evaluate-all",
+        action="store_true",
+        help="score every iteration, not only the shipped one (+~40 s each)",
     )
     parser.add_argument("--rollouts", type=int, default=12, help="DAgger rollout episodes per iteration")
     args = parser.parse_args()
@@ -67,8 +70,7 @@ def main() -> None:
              f"hydra.run.dir={dagger}"],
         ),
     }  # fmt: skip
-    last = len(args.beta.split(",")) - 1
-    checkpoint = dagger / f"iter_{last}" / "train" / "checkpoints" / "last.ckpt"
+    checkpoint = dagger / "policy.ckpt"
     timings["video"] = run(
         "overlay video",
         [PYTHON, "-m", "mtlfd.cli.evaluate", "suite=tiny", f"checkpoint={checkpoint}", "video=true",
@@ -87,16 +89,17 @@ def main() -> None:
     print(f"  closed loop  {dagger}/iter_<k>/eval/closed_loop.md, the expert: {dagger}/expert_eval/")
     print(f"  video        {out}/video/videos/")
     print(f"  report       {dagger / 'iterations.md'} (+ iterations.png)")
-    print(headline(dagger, last))
+    print(headline(dagger))
 
 
-def headline(dagger: Path, last: int) -> str:
-    """The policy's success x/N next to the expert's y/N on the same episodes, and where the report is."""
+def headline(dagger: Path) -> str:
+    """The shipped policy's success x/N next to the expert's y/N on the same episodes, and the report."""
     from mtlfd.dagger.loop import closed_scores
 
+    shipped = json.loads((dagger / "selected.json").read_text())["iteration"]
     policy, expert = (
         closed_scores(json.loads((folder / "closed_loop.json").read_text()))
-        for folder in (dagger / f"iter_{last}" / "eval", dagger / "expert_eval")
+        for folder in (dagger / f"iter_{shipped}" / "eval", dagger / "expert_eval")
     )
     return (
         f"\n[quickstart] policy success {policy['successes']}/{policy['episodes']} "

@@ -161,6 +161,11 @@ def test_iteration_table_and_plot(tmp_path: Path) -> None:
         ),
         ("dagger.start=/nowhere/last.ckpt", "mtlfd-dagger: dagger.start=/nowhere/last.ckpt does not exist"),
         ("suite=nosuch", "Available options in 'suite': nocrash, tiny, town"),
+        (
+            "dagger.select={first: 9, suites: {tiny: ['suite=tiny']}}",
+            "mtlfd-dagger: dagger.select.first=9 must name one of the run's iterations, 0 to 3",
+        ),
+        ("dagger.select={first: 1, suites: {tiny: ['suite=nosuch']}}", "Available options in 'suite'"),
     ],
 )
 def test_bad_input_is_one_sentence_before_any_work(

@@ -74,7 +74,7 @@ def test_selection_suites_are_composed_as_mtlfd_evaluate_would() -> None:
 def test_the_run_ships_the_best_scored_iteration(tmp_path: Path) -> None:
     run = tmp_path / "run"
     slice_ = "['suite=tiny', 'suite.cells=[[one_turn,empty]]', 'suite.seeds=[5]']"
-    select = f"++dagger.select={{first: 0, suites: {{tiny: {slice_}}}}}"
+    select = f"dagger.select={{first: 0, suites: {{tiny: {slice_}}}}}"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
     done = subprocess.run(
         tiny_dagger_command(run, select), env=env, capture_output=True, text=True, timeout=1800

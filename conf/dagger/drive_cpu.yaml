@@ -3,7 +3,7 @@
 # default town with the small CNN on a 128x72 camera, sized for <= 60 min on a 2-core CPU.
 #   mtlfd-dagger dagger=drive_cpu
 # Then score it on both suites with seeds it never saw (docs/benchmark.md):
-#   mtlfd-evaluate suite=town checkpoint=<run>/iter_5/train/checkpoints/last.ckpt 'suite.seeds=[10,11,12]'
+#   mtlfd-evaluate suite=town checkpoint=<run>/policy.ckpt 'suite.seeds=[10,11,12]'
 defaults:
   - override /sim: default
   - override /data: default
