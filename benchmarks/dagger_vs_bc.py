@@ -73,26 +73,32 @@ def run(cmd: list[str], log: Path) -> float:
     return time.perf_counter() - start
 
 
+def shipped_iteration(run_dir: Path) -> int:
+    """The iteration a finished run ships (``selected.json``; the last one unless ``dagger.select``)."""
+    return int(json.loads((run_dir / "selected.json").read_text())["iteration"])
+
+
 def final_results(run_dir: Path) -> dict[str, Any]:
-    """The last iteration's closed-loop result and the run's table rows."""
+    """The shipped iteration's closed-loop result and the run's table rows."""
     rows = list(csv.DictReader((run_dir / "iterations.csv").open()))
-    last = int(rows[-1]["iteration"])
-    closed = json.loads((run_dir / f"iter_{last}" / "eval" / "closed_loop.json").read_text())
+    shipped = shipped_iteration(run_dir)
+    closed = json.loads((run_dir / f"iter_{shipped}" / "eval" / "closed_loop.json").read_text())
     expert = json.loads((run_dir / "expert_eval" / "closed_loop.json").read_text())
     return {"rows": rows, "episodes": closed["episodes"], "expert": expert["episodes"]}
 
 
 def final_done(run_dir: Path) -> bool:
     """True when every iteration of the run's schedule (its ``.hydra/config.yaml``) is in its table and
-    the last one has been scored."""
+    the shipped one has been scored."""
     from omegaconf import OmegaConf
 
     table, config = run_dir / "iterations.csv", run_dir / ".hydra" / "config.yaml"
-    if not table.is_file() or not config.is_file():
+    if not table.is_file() or not config.is_file() or not (run_dir / "selected.json").is_file():
         return False
     rows = list(csv.DictReader(table.open()))
     planned = len(OmegaConf.load(config).dagger.beta)
-    return len(rows) == planned and int(rows[-1]["episodes"] or 0) > 0
+    shipped = shipped_iteration(run_dir)
+    return len(rows) == planned and int(rows[shipped]["episodes"] or 0) > 0
 
 
 def store_finished(path: Path) -> bool:
