@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/sim_stats.py --episodes 100          # default town, no cameras (~15 min)
     .venv/bin/python scripts/sim_stats.py --episodes 5 --sim tiny # a smoke run
+    .venv/bin/python scripts/sim_stats.py --episodes 100 --lanes 2 --out benchmarks/results/sim_stats_2lanes
     .venv/bin/python scripts/sim_stats.py --episodes 1 --figures docs/img  # + the docs pictures
     # shards: --first-seed 1000 --episodes 50 --out a; --first-seed 1050 ... --out b;
     # then --merge a.json b.json
@@ -137,6 +138,10 @@ def run_episode(cfg: dict, seed: int) -> dict:
         "route_m": world.route.length_m,
         "completion": world.route_completion,
         "overtakes": demo.expert.overtakes,
+        "lane_changes": demo.expert.lane_changes,
+        "npc_lane_changes": world.traffic.lane_changes,
+        "npcs": world.traffic.n,
+        "record_hz": demo.cfg.record_hz,
         "stopped": {k: v / frames for k, v in stops.items()},
         "stop_reasons": dict(reasons),
         "red_light_entries": red_entries,
@@ -190,10 +195,26 @@ def summarise(episodes: list[dict]) -> dict:
         "ego_stopped_not_junction_or_pedestrian": stopped["vehicle"] + stopped["other"],
         "overtakes": int(sum(e["overtakes"] for e in episodes)),
         "episodes_with_overtake": sum(e["overtakes"] > 0 for e in episodes) / n,
+        **lane_change_rates(episodes),
         "noise_share": weighted("noise_share"),
         "noise_diff_on": weighted("noise_diff_on"),
         "noise_diff_off": weighted("noise_diff_off"),
         **label_summary(episodes),
+    }
+
+
+def lane_change_rates(episodes: list[dict]) -> dict:
+    """The ego's lane changes along the road per km it drove, and the NPCs' per NPC-minute (multi-lane
+    towns; 0 where every road has one lane per direction). Episodes recorded before lane changes
+    existed count as none."""
+    km = sum(e["completion"] * e["route_m"] for e in episodes) / 1000.0
+    npc_minutes = sum(e.get("npcs", 0) * e["frames"] / e.get("record_hz", 1.0) for e in episodes) / 60.0
+    ego = sum(e.get("lane_changes", 0) for e in episodes)
+    npc = sum(e.get("npc_lane_changes", 0) for e in episodes)
+    return {
+        "lane_changes": int(ego),
+        "lane_changes_per_km": ego / km if km else 0.0,
+        "npc_lane_changes_per_npc_minute": npc / npc_minutes if npc_minutes else 0.0,
     }
 
 
@@ -245,6 +266,11 @@ def markdown(s: dict) -> str:
         (
             "overtakes through the opposite lane",
             f"{s['overtakes']} ({100 * s['episodes_with_overtake']:.0f} % of episodes)",
+        ),
+        (
+            "lane changes along the road (ego; NPCs)",
+            f"{s.get('lane_changes', 0)} = {s.get('lane_changes_per_km', 0.0):.2f} per km driven; "
+            f"{s.get('npc_lane_changes_per_npc_minute', 0.0):.2f} per NPC-minute",
         ),
         ("frames with noise on", f"{100 * s['noise_share']:.0f} %"),
         (
@@ -310,6 +336,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--sim", default="default", help="conf/sim/<name>.yaml")
     parser.add_argument("--first-seed", type=int, default=1000, help="seeds first..first+episodes-1")
+    parser.add_argument("--lanes", type=int, default=None, help="lanes per direction (town.lanes)")
     parser.add_argument("--out", type=Path, default=RESULTS / "sim_stats")
     parser.add_argument(
         "--figures", type=Path, default=None, help="also draw the docs figures into this folder"
@@ -325,6 +352,8 @@ def main() -> None:
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     cfg = {**load_sim_config(args.sim), "render": False}
+    if args.lanes is not None:
+        cfg["town"] = {**cfg["town"], "lanes": args.lanes}
     if args.figures:
         print("wrote", *draw_figures(cfg, args.figures, args.first_seed))
     episodes = []
@@ -332,7 +361,8 @@ def main() -> None:
         episodes.append(run_episode(cfg, seed))
         e = episodes[-1]
         print(
-            f"seed {seed}: {e['done_reason']} after {e['frames']} frames, overtakes {e['overtakes']}",
+            f"seed {seed}: {e['done_reason']} after {e['frames']} frames, overtakes {e['overtakes']}, "
+            f"lane changes {e['lane_changes']}",
             flush=True,
         )
         write(

@@ -56,7 +56,8 @@ def test_frames_are_not_blank_and_change_as_the_ego_moves():
         ({"colour": "red"}, "unknown sim config keys"),
         ({"traffic": {"idm": 1}}, "unknown traffic keys"),
         ({"lights": {"min_green_s": 20.0}}, "min_green_s"),
-        ({"town": {**TINY["town"], "lanes": 2}}, "town.lanes=2 is not supported"),
+        ({"town": {**TINY["town"], "lanes": 0}}, "lanes must be >= 1"),
+        ({"traffic": {"lane_change_s": 0.0}}, "traffic.lane_change_s must be > 0"),
     ],
 )
 def test_bad_config_fails_with_one_clear_error_before_simulating(override, message):

@@ -43,6 +43,12 @@ traffic:
   broken_down: [1, 3]          # vehicles per episode standing mid-block from the start (<= 1 per 30 NPCs; the first on the ego's route)
   broken_down_s: [30.0, 60.0]  # s they stand before driving on
   deadlock_s: 8.0              # a waiting head then ignores right of way (never conflicts)
+  claim_s: null                # s: a head waiting this long claims its movement (conflicting ones wait); sim=two_lane sets it
+  # MOBIL lane changes of NPCs on multi-lane roads (town.lanes >= 2; Kesting et al. 2007)
+  politeness: 0.3              # weight of the new follower's loss
+  lane_change_gain: 0.3        # m/s^2 a change must gain
+  lane_change_safe_brake: 3.0  # m/s^2 the new or old follower may have to brake at most
+  lane_change_s: 3.0           # s to move across to the new lane's centre
 pedestrians:
   speed: [0.8, 1.8]            # m/s max walking speed, uniform per person
   crossing_cost: [2.0, 8.0]    # route cost multiplier of road crossings (higher = fewer jaywalkers)

@@ -110,8 +110,10 @@ def _seen_rows(world: World, rows: np.ndarray) -> np.ndarray:
 def lead_vehicle(world: World) -> tuple[float, float] | None:
     """(centre distance m, speed m/s) of the nearest NPC ahead on the route lanes that the camera sees."""
     t, route = world.traffic, world.route
-    lanes = route.lanes[world.route_index : world.route_index + 4]
-    offsets = route.start_s[world.route_index : world.route_index + 4] - world.route_s
+    index = np.arange(world.route_index, min(world.route_index + 4, len(route.lanes)))
+    # the side lane of a lane change not yet made is beside the ego, not ahead of it
+    index = index[route.lanes[index] != route.pending_change(world.route_index)]
+    lanes, offsets = route.lanes[index], route.start_s[index] - world.route_s
     rows = _seen_rows(world, np.flatnonzero(np.isin(t.lane, lanes)))
     if len(rows) == 0:
         return None

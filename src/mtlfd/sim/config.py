@@ -123,13 +123,6 @@ class SimConfig:
             raise ValueError(
                 f"unknown town '{self.town.get('type')}'; valid names: {', '.join(TOWNS.names())}"
             )
-        if int(self.town.get("lanes", 1)) != 1:
-            # without lane changes a lane's turns (left from the inner lane, right from the outer)
-            # leave most goals unreachable, and the route planner fails at reset
-            raise ValueError(
-                f"town.lanes={self.town['lanes']} is not supported: multi-lane roads need lane changes "
-                "by the expert and the NPCs, which are not built yet; use town.lanes=1"
-            )
         if self.expert.get("type") not in EXPERTS:
             raise ValueError(
                 f"unknown expert '{self.expert.get('type')}'; valid names: {', '.join(EXPERTS.names())}"

@@ -18,6 +18,13 @@
   junction; it passes at the speed the gap allows and returns 8 m past the queue's head, dropping
   back behind a car that drives beside it. A queue whose head has another stopped car ahead of it
   is one to wait in, and a car still beside the ego in the opposite lane blocks the swing out.
+* **Lane changes** on multi-lane roads, where the route changes to a side lane to reach the lane its
+  next turn leaves from: as soon as the side lane has a gap (``CHANGE_FRONT_M`` ahead and
+  ``CHANGE_BACK_M`` behind, each grown by a time gap at the closing speed, and nothing entering the
+  lane from a junction just behind), it steers one lane over (manoeuvre ``out``) and settles on the
+  new lane's centre (``back``), the same two phases as an overtake, so the primitives label a cut_out
+  and then a cut_in. Without a gap it waits ``CHANGE_WAIT_M`` before the lane's end. It does not
+  overtake while a lane change is due.
 """
 
 from __future__ import annotations
@@ -37,6 +44,8 @@ KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
 
 #: Bumped whenever the expert drives differently for the same seed; ``expert.version`` in the sim
 #: config (and so the dataset card) names it, and a config naming another version is refused.
+#: (Lane changes on multi-lane roads came without a bump: single-lane towns drive as before, and
+#: multi-lane towns were refused until then.)
 EXPERT_VERSION = 6
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
@@ -52,6 +61,10 @@ ABORT_M = 12.0
 #: Bumper gap (m) the swing out needs: closer behind a stopped car the bicycle cannot clear its
 #: corner (a 35 deg lock turns on a ~7.5 m radius) and would run into it.
 SWING_M = 8.0
+#: A lane change needs this bumper gap (m) to the car ahead in the side lane plus 2 s of closing on
+#: it, and this much to the car behind there plus 1 s at its speed and 2 s of its closing; without
+#: one the ego waits this far before its lane's end (room to swing over once a gap comes).
+CHANGE_FRONT_M, CHANGE_BACK_M, CHANGE_WAIT_M = 10.0, 6.0, 15.0
 
 
 class RuleBasedExpert:
@@ -95,6 +108,8 @@ class RuleBasedExpert:
         self.passing: int = -1  # traffic row being overtaken
         self.overtakes = 0
         self.holding_back = False  # behind a passable queue, waiting for a gap in oncoming traffic
+        self.changing_to: int = -1  # the side lane of a lane change under way
+        self.lane_changes = 0
 
     @property
     def manoeuvre(self) -> int:
@@ -103,9 +118,13 @@ class RuleBasedExpert:
 
     def __call__(self, world: World) -> np.ndarray:
         """Clean controls (3,) float32 for the world's current state."""
-        self._update_overtake(world)
+        if not self._update_lane_change(world):
+            self._update_overtake(world)
         wait = self.state == BACK and world.in_opposite_lane and not self._merge_clear(world)
         offset = -world.town.lane_width if self.state == OUT or wait else 0.0
+        if self.changing_to >= 0 and self.state == OUT:
+            left = world.town.side_lanes[world.lane, 0] == self.changing_to
+            offset = (-1.0 if left else 1.0) * world.town.lane_width
         steer = self._steer(world, offset)
         accel = self._accel(world)
         if accel >= 0.0:
@@ -136,9 +155,9 @@ class RuleBasedExpert:
         """m/s: the lane's limit, lowered so that the next turning connector is taken at its limit."""
         town = world.town
         v = self.speed_margin * town.speed_limit[world.lane]
-        i = world.route_index
+        i = world.route.next_road_step(world.route_index)  # past a lane change along this road
         to_end = town.length[world.lane] - world.lane_s
-        for nxt in world.route.lanes[i + 1 : i + 3]:
+        for nxt in world.route.lanes[i : i + 2]:
             v = min(
                 v, math.sqrt(town.speed_limit[nxt] ** 2 + 2.0 * 0.5 * self.b_comf * max(to_end - 2.0, 0.0))
             )
@@ -162,7 +181,9 @@ class RuleBasedExpert:
     def _obstacle(self, world: World) -> tuple[float, float]:
         """(gap m, its speed m/s) of the most constraining obstacle ahead."""
         t = world.traffic
-        if self.state == KEEP:
+        if self.changing_to >= 0 or world.route.pending_change(world.route_index) >= 0:
+            gap, lead_v = self._change_gap(world)
+        elif self.state == KEEP:
             gap, lead_v = float(t.gap[0]), float(t.lead_v[0])
             if self.holding_back and t.leader[0] >= 1:
                 gap -= SWING_M + 1.0 - self.min_gap_m  # wait where it can still swing out
@@ -200,6 +221,62 @@ class RuleBasedExpert:
                 along = np.argmin(d[hit], axis=1) % len(s)
                 best = min(best, float(along.min()) - 0.5 * LENGTH_M - 1.0)
         return best
+
+    # ---- lane changes along the road ---------------------------------------------------------------
+    def _update_lane_change(self, world: World) -> bool:
+        """Starts, follows and ends a lane change the route asks for; True while one is due or under way
+        (no overtaking then)."""
+        if self.changing_to >= 0:
+            if world.lane == self.changing_to:  # the centre has crossed: settle on the new lane
+                self.state = BACK
+                if abs(world.lateral) < 0.4:
+                    self.state, self.changing_to = KEEP, -1
+            return True
+        target = world.route.pending_change(world.route_index)
+        if target < 0 or self.state != KEEP:
+            return False
+        if world.traffic.gap[0] > SWING_M and self._change_clear(world, target):
+            self.state, self.changing_to = OUT, target
+            self.lane_changes += 1
+        return True
+
+    def _change_clear(self, world: World, target: int) -> bool:
+        """True when side lane ``target`` has room beside the ego (see ``CHANGE_*_M``)."""
+        t, town = world.traffic, world.town
+        v = world.ego.speed
+        rows = np.flatnonzero(t.lane == target)
+        rows = rows[rows > 0]
+        rel = t.s[rows] - world.lane_s  # parallel lanes share their arc length; + ahead
+        gap = np.abs(rel) - 0.5 * (t.length[rows] + LENGTH_M)
+        ahead = rel >= 0
+        need = np.where(
+            ahead,
+            CHANGE_FRONT_M + 2.0 * np.maximum(v - t.v[rows], 0.0),
+            CHANGE_BACK_M + 1.0 * t.v[rows] + 2.0 * np.maximum(t.v[rows] - v, 0.0),
+        )
+        if (gap < need).any():
+            return False
+        entering = np.isin(t.lane[1:], self._feeders(town, target))  # about to enter it behind the ego
+        return not (entering.any() and world.lane_s < 30.0 + 2.0 * v)
+
+    def _change_gap(self, world: World) -> tuple[float, float]:
+        """(gap m, its speed m/s) ahead while a lane change is due or under way: the own lane's, the
+        side lane's car ahead once moving over, and the wait point before the lane's end until then."""
+        t, town = world.traffic, world.town
+        gap, lead_v = float(t.gap[0]), float(t.lead_v[0])
+        if self.changing_to >= 0 and world.lane != self.changing_to:
+            rows = np.flatnonzero((t.lane == self.changing_to) & (t.s > world.lane_s))
+            rows = rows[rows > 0]
+            if len(rows):
+                k = rows[np.argmin(t.s[rows])]
+                ahead = float(t.s[k] - world.lane_s - 0.5 * (t.length[k] + LENGTH_M))
+                if ahead < gap:
+                    gap, lead_v = ahead, float(t.v[k])
+        elif self.changing_to < 0:
+            wait = float(town.length[world.lane] - world.lane_s - CHANGE_WAIT_M - 0.5 * LENGTH_M)
+            if wait < gap:
+                gap, lead_v = wait, 0.0
+        return gap, lead_v
 
     # ---- overtaking -----------------------------------------------------------------------------
     def _update_overtake(self, world: World) -> None:

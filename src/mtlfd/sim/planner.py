@@ -4,10 +4,16 @@ A route visits ``n_goals`` random road lanes in turn; each leg is a length-weigh
 (:meth:`Town.shortest_path`), and the episode's goal is the middle of the last lane. The command is
 ``left`` / ``right`` / ``straight`` from ``command_distance_m`` before a junction until the ego leaves
 it, ``follow`` otherwise (paper: the command is the route's next manoeuvre).
+
+On multi-lane roads a route may change lanes along a road (:meth:`Town.shortest_path`): the side lane
+follows the lane it leaves in ``lanes`` with the *same* ``start_s`` (parallel lanes share their arc
+length), and where along the road the change happens is up to the driver; the world moves the route
+on to the side lane when the ego's centre crosses into it.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +27,8 @@ class Route:
 
     Attributes:
         lanes: (R,) lane ids in driving order.
-        start_s: (R,) metres of route before each lane starts.
+        start_s: (R,) metres of route before each lane starts (a lane changed into along the road
+            starts where the lane it leaves does).
         goal_s: metres of route at the final goal.
         town: the town it runs through.
     """
@@ -37,7 +44,8 @@ class Route:
         return self.goal_s
 
     def locate(self, route_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Route arc length(s) -> (index into ``lanes``, metres along that lane)."""
+        """Route arc length(s) -> (index into ``lanes``, metres along that lane); along a road with a
+        lane change, the lane changed into."""
         idx = np.clip(np.searchsorted(self.start_s, route_s, side="right") - 1, 0, len(self.lanes) - 1)
         return idx, np.asarray(route_s) - self.start_s[idx]
 
@@ -52,9 +60,28 @@ class Route:
         lane = self.lanes[index]
         if town.is_connector[lane]:
             return int(town.turn[lane])
-        if index + 1 < len(self.lanes) and town.length[lane] - s < command_distance_m:
-            return int(town.turn[self.lanes[index + 1]])
+        nxt = self.next_road_step(index)
+        if nxt < len(self.lanes) and town.length[lane] - s < command_distance_m:
+            return int(town.turn[self.lanes[nxt]])
         return FOLLOW
+
+    def next_road_step(self, index: int) -> int:
+        """Index of the route lane entered at the end of route lane ``index``'s road (past any lane
+        changes along it): a connector, or ``len(lanes)`` at the route's end."""
+        i = index
+        while i + 1 < len(self.lanes) and self.town.is_lane_change(
+            int(self.lanes[i]), int(self.lanes[i + 1])
+        ):
+            i += 1
+        return i + 1
+
+    def pending_change(self, index: int) -> int:
+        """The side lane the route changes into from route lane ``index`` along its road, else -1."""
+        if index + 1 < len(self.lanes) and self.town.is_lane_change(
+            int(self.lanes[index]), int(self.lanes[index + 1])
+        ):
+            return int(self.lanes[index + 1])
+        return -1
 
 
 def plan_route(town: Town, start_lane: int, start_s: float, rng: np.random.Generator, n_goals: int) -> Route:
@@ -70,6 +97,8 @@ def plan_route(town: Town, start_lane: int, start_s: float, rng: np.random.Gener
         lanes += town.shortest_path(lanes[-1], goal)[1:]
     lanes_arr = np.array(lanes)
     lengths = town.length[lanes_arr]
+    changes = [town.is_lane_change(int(a), int(b)) for a, b in itertools.pairwise(lanes_arr)]
+    lengths[:-1][np.array(changes, bool)] = 0.0  # the side lane starts where the lane it leaves does
     start = np.concatenate([[0.0], np.cumsum(lengths[:-1])]) - start_s
     goal_s = float(start[-1] + 0.5 * lengths[-1])
     return Route(lanes_arr, start, goal_s, town)

@@ -4,7 +4,11 @@ Junctions sit on an ``nx`` x ``ny`` grid, ``block_length`` metres apart. Some gr
 (seeded) while the road graph stays connected and every junction keeps at least two arms, so the town
 mixes 4-way crossings, T junctions and bends without dead ends. Each road carries ``lanes`` lanes per
 direction (right-hand traffic); every junction gets straight / left / right connector lanes
-(``StraightLane`` and ``CircularLane``), and the 4-way crossings get split-phase traffic lights.
+(``StraightLane`` and ``CircularLane``), and the 4-way crossings get split-phase traffic lights. On
+multi-lane roads a left turn leaves from the inner lane (rank 0) and a right turn from the outer one,
+as lane markings prescribe, while every lane goes straight on and follows a bend; vehicles change
+lanes along a road to reach the lane their turn leaves from (``side_lanes``, and lane-change edges in
+:meth:`Town.shortest_path`).
 
 Besides the highway-env :class:`~highway_env.road.road.RoadNetwork` (which the raster and anything
 stock can use) the town keeps flat numpy tables of its lanes -- lengths, successors, turn types,
@@ -36,6 +40,10 @@ ARM_DIRS: tuple[tuple[int, int], ...] = ((1, 0), (0, 1), (-1, 0), (0, -1))
 
 #: Polyline spacing used for pose look-ups (metres).
 POLYLINE_STEP_M = 0.5
+
+#: Route cost (metres) of one lane change in :meth:`Town.shortest_path`: a change is taken only where
+#: the route needs it, not to shave a few metres off a bend.
+LANE_CHANGE_COST_M = 30.0
 
 
 @dataclass
@@ -71,6 +79,8 @@ class Town:
         arm: (L,) arm (index into ARM_DIRS) a road lane approaches its end junction from (-1 for connectors).
         opposite: (L,) lane id of the innermost opposite-direction lane on the same road (-1 if none).
         lane_rank: (L,) lane index inside its road direction (0 = next to the centre line).
+        side_lanes: (L, 2) the road lane of the same direction to the left (rank - 1) and to the right
+            (rank + 1), -1 where there is none (connectors, the centre line, the kerb).
         successors: lane id -> lane ids one may drive into at the lane end.
         conflicts: (L, L) True where two connectors of one junction cross or merge.
         priority: (L,) connector right-of-way rank at unsignalled junctions (higher goes first).
@@ -94,6 +104,7 @@ class Town:
     arm: np.ndarray
     opposite: np.ndarray
     lane_rank: np.ndarray
+    side_lanes: np.ndarray
     successors: list[list[int]]
     conflicts: np.ndarray
     priority: np.ndarray
@@ -163,6 +174,10 @@ class Town:
     def shortest_path(self, start: int, goal: int) -> list[int]:
         """Length-weighted Dijkstra over the lane graph; lane ids from ``start`` to ``goal`` inclusive.
 
+        Besides driving to a successor at a lane's end (the lane's length), a route may change to a side
+        lane along a road (:data:`LANE_CHANGE_COST_M`); such a step lists the side lane right after the
+        lane it leaves (:meth:`is_lane_change`).
+
         Raises:
             ValueError: if ``goal`` cannot be reached from ``start``.
         """
@@ -175,8 +190,10 @@ class Town:
                 break
             if d > dist[lane]:
                 continue
-            for nxt in self.successors[lane]:
-                nd = d + float(self.length[lane])
+            steps = [(nxt, float(self.length[lane])) for nxt in self.successors[lane]]
+            steps += [(int(side), LANE_CHANGE_COST_M) for side in self.side_lanes[lane] if side >= 0]
+            for nxt, cost in steps:
+                nd = d + cost
                 if nd < dist.get(nxt, math.inf):
                     dist[nxt], parent[nxt] = nd, lane
                     heapq.heappush(queue, (nd, nxt))
@@ -186,6 +203,10 @@ class Town:
         while path[-1] != start:
             path.append(parent[path[-1]])
         return path[::-1]
+
+    def is_lane_change(self, lane: int, nxt: int) -> bool:
+        """True when ``nxt`` is a side lane of ``lane`` (a change along the road, not a successor)."""
+        return bool(nxt >= 0 and (self.side_lanes[lane] == nxt).any())
 
     def light_states(
         self, time: float, green_s: float, yellow_s: float, all_red_s: float, left_s: float = 0.0
@@ -425,12 +446,13 @@ def _add_connectors(builder, junctions, arms, offsets, half, lane_width, turn_sp
                 if out_arm == in_arm:
                     continue  # no U-turns
                 u_out = np.array(ARM_DIRS[out_arm], float)
+                bend = len(arms[c]) == 2  # the road just turns: every lane follows it
                 if np.allclose(u_out, -u_in):
                     turn, ranks = STRAIGHT, range(lanes)
                 elif np.allclose(u_out, _right_of(h_in)):
-                    turn, ranks = RIGHT, [lanes - 1]
+                    turn, ranks = RIGHT, range(lanes) if bend else [lanes - 1]
                 else:
-                    turn, ranks = LEFT, [0]
+                    turn, ranks = LEFT, range(lanes) if bend else [0]
                 for k in ranks:
                     start = jn.centre + u_in * half + _right_of(h_in) * offsets[k]
                     end = jn.centre + u_out * half + _right_of(u_out) * offsets[k]
@@ -466,6 +488,12 @@ def _finish(builder, junctions, edges, lane_width, lanes, half, sidewalk_width, 
             successors[m["src"]].append(lid)
             successors[lid].append(m["dst"])
     opposite = np.full(n, -1)
+    side_lanes = np.full((n, 2), -1)
+    road = {
+        (k[0], k[1], meta[lid]["rank"]): lid for lid, k in enumerate(builder.keys) if not meta[lid]["conn"]
+    }
+    for (frm, to, rank), lid in road.items():
+        side_lanes[lid] = road.get((frm, to, rank - 1), -1), road.get((frm, to, rank + 1), -1)
     by_key = {k[:2]: lid for lid, k in enumerate(builder.keys) if not meta[lid]["conn"] and k[2] == 0}
     for (frm, _to), lid in by_key.items():
         a, b = frm[1:].split("_")
@@ -491,6 +519,7 @@ def _finish(builder, junctions, edges, lane_width, lanes, half, sidewalk_width, 
         arm=np.array([m["arm"] for m in meta]),
         opposite=opposite,
         lane_rank=np.array([m["rank"] for m in meta]),
+        side_lanes=side_lanes,
         successors=successors,
         conflicts=conflicts,
         priority=priority,

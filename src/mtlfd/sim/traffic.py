@@ -18,7 +18,28 @@ rule rather than pairwise negotiation:
   still stop comfortably; the ego gives it back already at yellow (a grant taken on the last of the
   green, then slowing for its turn, would otherwise reach the line on red), unless it is pulling
   away from the line (below ``YELLOW_REVOKE_MS``);
-* a head that has waited more than ``deadlock_s`` ignores priorities (still never a conflict).
+* a head that has waited more than ``deadlock_s`` ignores priorities (still never a conflict);
+* with ``claim_s`` set (``sim=two_lane`` sets it; off by default, so single-lane towns drive as they
+  were measured), a head that has waited more than ``claim_s`` at its line on a movement that may go
+  *claims* it: no
+  other head whose movement conflicts is admitted (a higher-priority claimant excepted) until it is
+  in, so a turn across a steady stream gets its gap once the junction clears, as drivers yield to
+  someone who has waited long. Two lanes of oncoming traffic (``town.lanes=2``) left no gap otherwise:
+  a left-turn queue stood for minutes on a green.
+
+On multi-lane roads NPCs change lanes by MOBIL (Kesting, Treiber & Helbing 2007, the model behind
+highway-env's ``MOBIL`` vehicles), vectorised over the array: a vehicle mid-block moves to a side
+lane when its own IDM acceleration there, plus ``politeness`` times the change in its new follower's,
+beats staying by ``lane_change_gain``, and neither the new nor the old follower would have to brake
+harder than ``lane_change_safe_brake``. The change is instant in the lane tables (the new follower
+follows it at once) and continuous on the road: the vehicle keeps a lateral offset from its new lane's
+centreline that it drives down to zero in ``lane_change_s``, so its pose, its footprint in collision
+tests and its image move over smoothly.
+
+NPCs let the ego in: while it waits to change into a side lane for its turn (``ego_merge_lane``), an
+NPC behind it in that lane, within ``MERGE_COURTESY_M``, that can still stop comfortably short of the
+slot beside the ego stops there, ``MERGE_ROOM_M`` behind it. In a queue at a light the side lane
+otherwise never had a gap beside the ego, and it stood there until the episode ended ``stuck``.
 
 Row 0 is the ego: the world writes its lane position and speed, and it takes part in occupancy,
 leader look-up and admission exactly like an NPC, but it is not integrated here.
@@ -50,6 +71,13 @@ YELLOW_REVOKE_MS = 2.0
 #: Closing up bumper to bumper left both waiting for each other until the episode ended ``stuck``.
 HEAD_ON_M = 15.0
 
+#: An NPC changes lanes at most once per this many seconds, and only this far (metres) past a lane's
+#: start and before its end (not into a junction queue, where its turn decides its lane).
+LANE_CHANGE_COOLDOWN_S, LANE_CHANGE_FROM_M, LANE_CHANGE_BEFORE_END_M = 10.0, 10.0, 40.0
+
+#: Metres behind the waiting ego within which side-lane NPCs let it in, and the room they leave.
+MERGE_COURTESY_M, MERGE_ROOM_M = 30.0, 8.0
+
 #: Car colours (RGB) NPCs are painted with.
 PALETTE = np.array(
     [[200, 30, 30], [30, 60, 200], [230, 230, 230], [40, 40, 40], [120, 120, 130], [220, 180, 30],
@@ -73,6 +101,12 @@ class TrafficParams:
             stand broken down mid-block from the start; the first stands on the ego's route ahead.
         broken_down_s: (lo, hi) seconds a broken-down vehicle stands before it drives on.
         deadlock_s: seconds a waiting head yields to priority before it ignores it.
+        claim_s: seconds a waiting head waits before it claims its movement (module docstring); None:
+            never.
+        politeness: MOBIL's weight of the new follower's loss in a lane-change decision.
+        lane_change_gain: m/s^2 a lane change must gain (MOBIL's threshold).
+        lane_change_safe_brake: m/s^2 the new or old follower may have to brake at most.
+        lane_change_s: seconds the move across to the new lane's centreline takes.
     """
 
     a_max: float = 3.0
@@ -86,6 +120,11 @@ class TrafficParams:
     broken_down: tuple[int, int] = (1, 3)
     broken_down_s: tuple[float, float] = (30.0, 60.0)
     deadlock_s: float = 8.0
+    claim_s: float | None = None
+    politeness: float = 0.3
+    lane_change_gain: float = 0.3
+    lane_change_safe_brake: float = 3.0
+    lane_change_s: float = 3.0
 
     def validate(self) -> None:
         """Raises ValueError naming the first range that is not ``0 <= lo <= hi`` (rates at most 1/s)."""
@@ -96,6 +135,13 @@ class TrafficParams:
                 allowed = "per-second rates in [0, 1]" if name == "sudden_stop_rate" else "values >= 0"
                 raise ValueError(
                     f"traffic.{name} must be a [lo, hi] range with lo <= hi of {allowed}, got {value}"
+                )
+        if self.claim_s is not None and self.claim_s <= 0:
+            raise ValueError(f"traffic.claim_s must be > 0 seconds or null, got {self.claim_s}")
+        for name in ("politeness", "lane_change_gain", "lane_change_safe_brake", "lane_change_s"):
+            if getattr(self, name) < 0 or (name == "lane_change_s" and self.lane_change_s == 0):
+                raise ValueError(
+                    f"traffic.{name} must be > 0 (politeness, gain: >= 0), got {getattr(self, name)}"
                 )
 
 
@@ -145,12 +191,19 @@ class Traffic:
         )  # metres bumper to bumper to whatever is ahead (leader, stop line, pedestrian)
         self.lead_v = np.zeros(m)
         self.leader = np.full(m, -1)
+        self.lat = np.zeros(m)  # metres right of the lane centreline, driven to 0 after a lane change
+        self.lat_rate = np.zeros(m)  # m/s of that move (for the heading)
+        self.change_cooldown = np.zeros(m)
+        self.lane_changes = 0  # NPC lane changes so far (statistics)
         self._succ, self._n_succ = _successor_table(town)
         self.lane[0], self.s[0] = ego_lane, ego_s
         self._spawn(n_npcs)
         self.broken = self._break_down(route_lanes)
         self.next_lane = self._choose_next(self.lane)
         self.ego_on_route = True  # False while the ego drives in the opposite lane (it asks for no admission)
+        self.ego_may_enter = True  # False while the ego must still change lanes for its movement
+        self.ego_merge_lane = -1  # the side lane the ego waits to change into (NPCs there let it in)
+        self.yielding = np.zeros(m, bool)  # rows stopping to let the ego in (they do not change lanes)
 
     @property
     def n(self) -> int:
@@ -258,6 +311,7 @@ class Traffic:
         )
         gap = np.where(has, gap, FAR_M)
         leader, gap = self._diverging_leaders(tail, first_id, leader, gap)
+        leader, gap = self._let_ego_in(leader, gap)
         gap = np.where((leader == 0) & ~self.ego_on_route, gap - HEAD_ON_M, gap)
         lead_v = np.where(leader >= 0, self.v[np.maximum(leader, 0)], 0.0)
         # Stop line: a vehicle not admitted stops 1 m before the end of a road lane.
@@ -271,6 +325,19 @@ class Traffic:
             leader = np.where(closer, -1, leader)
         self.gap, self.lead_v, self.leader = gap, lead_v, leader
         self._first_id = first_id
+
+    def _let_ego_in(self, leader: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """NPCs behind the ego in the lane it waits to change into stop short of the slot beside it."""
+        self.yielding = np.zeros(len(self.s), bool)
+        if self.ego_merge_lane < 0:
+            return leader, gap
+        s, v = self.s, self.v
+        room = s[0] - s - 0.5 * (self.length + self.length[0]) - MERGE_ROOM_M
+        yielding = (self.lane == self.ego_merge_lane) & (s < s[0]) & (s > s[0] - MERGE_COURTESY_M)
+        yielding &= (room >= v**2 / (2.0 * self.p.b_comf)) & (room < gap)
+        yielding[0] = False
+        self.yielding = yielding
+        return np.where(yielding, 0, leader), np.where(yielding, room, gap)
 
     def _diverging_leaders(
         self, tail: np.ndarray, first_id: np.ndarray, leader: np.ndarray, gap: np.ndarray
@@ -295,16 +362,86 @@ class Traffic:
 
     def idm(self) -> np.ndarray:
         """(N+1,) m/s^2 IDM acceleration from the current gaps, with sudden stops braking hard."""
+        acc = self._idm(self.v, self.lead_v, self.gap, np.maximum(self.desired_speed(), 0.1))
+        return np.where(self.stop_timer > 0, -self.p.b_hard, acc)
+
+    def _idm(self, v: np.ndarray, lead_v: np.ndarray, gap: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """IDM acceleration (m/s^2) at speed ``v`` behind a leader at ``lead_v``, ``gap`` metres ahead."""
         p = self.p
-        v0 = np.maximum(self.desired_speed(), 0.1)
-        dv = self.v - self.lead_v
         s_star = p.min_gap_m + np.maximum(
-            0.0, self.v * p.headway_s + self.v * dv / (2.0 * np.sqrt(p.a_max * p.b_comf))
+            0.0, v * p.headway_s + v * (v - lead_v) / (2.0 * np.sqrt(p.a_max * p.b_comf))
         )
-        gap = np.maximum(self.gap, 0.1)
-        acc = p.a_max * (1.0 - (self.v / v0) ** 4 - (s_star / gap) ** 2)
-        acc = np.where(self.stop_timer > 0, -p.b_hard, acc)
+        acc = p.a_max * (1.0 - (v / v0) ** 4 - (s_star / np.maximum(gap, 0.1)) ** 2)
         return np.clip(acc, -p.b_hard, p.a_max)
+
+    def change_lanes(self, dt: float) -> np.ndarray:
+        """MOBIL lane changes of NPCs mid-block on multi-lane roads (module docstring); returns their rows.
+
+        Uses the gaps of the last :meth:`update_leaders`; a vehicle that changes is at once in its new
+        lane, with a lateral offset it drives off in ``lane_change_s``.
+        """
+        town, p = self.town, self.p
+        self.change_cooldown = np.maximum(self.change_cooldown - dt, 0.0)
+        step = np.sign(self.lat) * np.minimum(np.abs(self.lat), town.lane_width / p.lane_change_s * dt)
+        self.lat -= step
+        self.lat_rate = -step / dt
+        if town.lanes_per_direction < 2:
+            return np.zeros(0, np.int64)
+        lane, s, v = self.lane, self.s, self.v
+        rows = np.arange(len(lane))
+        able = (rows > 0) & ~town.is_connector[lane] & ~self.admitted & (self.stop_timer <= 0) & (v > 1.0)
+        able &= (self.change_cooldown <= 0) & (s > LANE_CHANGE_FROM_M) & ~self.yielding  # it lets the ego in
+        able &= town.length[lane] - s > LANE_CHANGE_BEFORE_END_M
+        own = self.idm()
+        v0 = np.maximum(self.desired_speed(), 0.1)
+        order = np.lexsort((s, lane))
+        key = lane[order] * 1.0e4 + s[order]
+        best_gain, best_lane = np.full(len(lane), -np.inf), np.full(len(lane), -1)
+        for side in (0, 1):
+            target = town.side_lanes[lane, side]
+            cand = np.flatnonzero(able & (target >= 0))
+            if len(cand) == 0:
+                continue
+            pos = np.searchsorted(key, target[cand] * 1.0e4 + s[cand])
+            ahead = order[np.minimum(pos, len(order) - 1)]
+            ahead = np.where((pos < len(order)) & (lane[ahead] == target[cand]), ahead, -1)
+            behind = order[np.maximum(pos - 1, 0)]
+            behind = np.where((pos > 0) & (lane[behind] == target[cand]), behind, -1)
+            half = 0.5 * self.length
+            gap_ahead = np.where(ahead >= 0, s[ahead] - s[cand] - half[ahead] - half[cand], FAR_M)
+            gap_ahead = np.minimum(gap_ahead, town.length[lane[cand]] - s[cand] - 1.0 - half[cand])
+            v_ahead = np.where(ahead >= 0, v[ahead], 0.0)
+            mine = self._idm(v[cand], v_ahead, gap_ahead, v0[cand])
+            f = np.maximum(behind, 0)
+            gap_behind = np.where(behind >= 0, s[cand] - s[f] - half[cand] - half[f], FAR_M)
+            theirs = self._idm(v[f], v[cand], gap_behind, v0[f])
+            gain = mine - own[cand] + p.politeness * np.where(behind >= 0, theirs - own[f], 0.0)
+            safe = (gap_ahead > p.min_gap_m) & (gap_behind > p.min_gap_m)
+            safe &= (behind < 0) | (theirs > -p.lane_change_safe_brake)
+            ok = safe & (gain > p.lane_change_gain) & (gain > best_gain[cand])
+            best_gain[cand[ok]], best_lane[cand[ok]] = gain[ok], target[cand][ok]
+        movers = np.flatnonzero(best_lane >= 0)
+        movers = movers[self._old_follower_safe(movers, order)]
+        if len(movers):
+            left = town.side_lanes[lane[movers], 0] == best_lane[movers]
+            self.lat[movers] += np.where(left, 1.0, -1.0) * town.lane_width  # still where it was
+            self.lane[movers] = best_lane[movers]
+            self.next_lane[movers] = self._choose_next(self.lane[movers])
+            self.change_cooldown[movers] = LANE_CHANGE_COOLDOWN_S
+            self.lane_changes += len(movers)
+        return movers
+
+    def _old_follower_safe(self, movers: np.ndarray, order: np.ndarray) -> np.ndarray:
+        """(M,) True where the vehicle behind a mover in the lane it leaves has room for the rear it still
+        shows there while it moves over (at least its standstill gap plus one second of closing)."""
+        lane, s = self.lane, self.s
+        rank = np.empty(len(order), np.int64)
+        rank[order] = np.arange(len(order))
+        behind = order[np.maximum(rank[movers] - 1, 0)]
+        has = (rank[movers] > 0) & (lane[behind] == lane[movers])
+        gap = s[movers] - s[behind] - 0.5 * (self.length[movers] + self.length[behind])
+        closing = np.maximum(self.v[behind] - self.v[movers], 0.0)
+        return ~has | (gap > self.p.min_gap_m + closing * 1.0 + 2.0)
 
     def admit(self, lights: np.ndarray, clearing: np.ndarray, dt: float) -> None:
         """Grants junction entry to lane heads that may go (see the module docstring).
@@ -328,7 +465,7 @@ class Traffic:
         late |= self.admitted & on_road & ego & (signal == YELLOW) & (v > YELLOW_REVOKE_MS)
         self.admitted &= ~(late & (to_end > v**2 / (2.0 * p.b_comf) + 0.5))
         heads = on_road & (self.leader_in_lane() < 0) & ~self.admitted
-        heads[0] &= self.ego_on_route
+        heads[0] &= self.ego_on_route & self.ego_may_enter
         near = heads & (to_end < v**2 / (2.0 * p.b_comf) + 10.0)
         self.wait = np.where(near & (v < 0.5), self.wait + dt, np.where(near, self.wait, 0.0))
         waited = self.wait >= 1.0
@@ -343,8 +480,11 @@ class Traffic:
         occupied[self.next_lane[self.admitted & on_road]] = True
         wanted = self.next_lane[ids]
         green = ids[signal[ids] == GREEN]  # the heads that may go now, whom others yield to
+        claimants = ids[self.wait[ids] >= p.claim_s] if p.claim_s is not None else ids[:0]
         for k in ids[np.argsort(-town.priority[wanted], kind="stable")]:
             conn = self.next_lane[k]
+            if self._claimed(k, conn, claimants):
+                continue
             if signal[k] == YELLOW and to_end[k] > v[k] ** 2 / (2.0 * p.b_comf) and not waited[k]:
                 continue  # stop for the yellow -- unless it cannot, or it has been waiting at the line
             if (town.conflicts[conn] & occupied).any():
@@ -357,6 +497,17 @@ class Traffic:
                 continue
             self.admitted[k] = True
             occupied[conn] = True
+
+    def _claimed(self, k: int, conn: int, claimants: np.ndarray) -> bool:
+        """True if another head has claimed a movement that conflicts with ``conn`` (and, when ``k`` is a
+        claimant too, the other's movement has the higher priority)."""
+        town = self.town
+        others = claimants[claimants != k]
+        theirs = self.next_lane[others]
+        blocking = town.conflicts[conn, theirs] & (town.junction[theirs] == town.junction[conn])
+        if k in claimants:
+            blocking &= town.priority[theirs] > town.priority[conn]
+        return bool(blocking.any())
 
     def _must_yield(self, k: int, conn: int, heads: np.ndarray) -> bool:
         """True if another head that may go at this junction has a conflicting, higher-priority movement."""
@@ -388,6 +539,7 @@ class Traffic:
             stop_gap: (N+1,) metres to a pedestrian ahead, FAR_M if none.
             drive_ego: also drive row 0 like an NPC (traffic-only runs); otherwise the world moves it.
         """
+        self.change_lanes(dt)
         self.update_leaders(stop_gap)
         self.admit(*lights, dt)
         self.update_leaders(stop_gap)
@@ -419,8 +571,14 @@ class Traffic:
             over = over[self.s[over] > town.length[self.lane[over]]]
 
     def poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """(N+1, 2) centre positions (metres) and (N+1,) headings of all rows, from the lane polylines."""
-        return self.town.polyline.pose(self.lane, self.s)
+        """(N+1, 2) centre positions (metres) and (N+1,) headings of all rows, from the lane polylines
+        and the lateral offset of a lane change in progress."""
+        pos, head = self.town.polyline.pose(self.lane, self.s)
+        if not self.lat.any():
+            return pos, head
+        right = np.stack([-np.sin(head), np.cos(head)], axis=1)
+        # y down: moving right of the heading turns it clockwise (a positive heading change)
+        return pos + right * self.lat[:, None], head + np.arctan2(self.lat_rate, np.maximum(self.v, 1.0))
 
 
 def _successor_table(town: Town) -> tuple[np.ndarray, np.ndarray]:

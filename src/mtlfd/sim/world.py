@@ -134,12 +134,19 @@ class World:
         return self.events
 
     def _track_route(self) -> None:
-        """Updates the route index, the arc length on the current lane and the lateral offset (+ right)."""
+        """Updates the route index, the arc length on the current lane and the lateral offset (+ right).
+
+        The route moves on at a lane's end, and to a side lane it changes into (:mod:`planner`) once the
+        ego's centre has crossed the lane line towards it.
+        """
         town, lanes = self.town, self.route.lanes
         i = self.route_index
         while True:
             s, d = town.lanes[lanes[i]].local_coordinates(self.ego.position)
-            if s > town.length[lanes[i]] and i + 1 < len(lanes):
+            side = self.route.pending_change(i)
+            crossed = side >= 0 and (d < -0.5 * town.lane_width if side == town.side_lanes[lanes[i], 0]
+                                     else d > 0.5 * town.lane_width)  # fmt: skip
+            if crossed or (s > town.length[lanes[i]] and i + 1 < len(lanes)):
                 i += 1
                 self.traffic.admitted[0] = False
                 continue
@@ -169,14 +176,22 @@ class World:
             opp = int(town.opposite[self.lane])
             t.lane[0], t.s[0], t.v[0] = opp, town.length[opp] - self.lane_s, -self.ego.speed
             t.next_lane[0] = town.successors[opp][0]
-            t.ego_on_route = False
+            t.ego_on_route, t.ego_may_enter, t.ego_merge_lane = False, False, -1
             return
         t.lane[0], t.s[0], t.v[0] = self.lane, self.lane_s, self.ego.speed
-        nxt = self.route_index + 1
+        nxt = self.route.next_road_step(self.route_index)
+        # before a lane change the ego's movement leaves from the other lane: it asks for no admission
+        changing = self.route.pending_change(self.route_index) >= 0
         t.next_lane[0] = (
-            self.route.lanes[nxt] if nxt < len(self.route.lanes) else town.successors[self.lane][0]
+            self.route.lanes[nxt]
+            if nxt < len(self.route.lanes) and not changing
+            else town.successors[self.lane][0]
         )
-        t.ego_on_route = True
+        t.ego_on_route, t.ego_may_enter = True, not changing
+        # waiting to change lanes (slow, or near the junction): the side lane's NPCs let it in
+        to_end = town.length[self.lane] - self.lane_s
+        waiting = changing and (self.ego.speed < 3.0 or to_end < 40.0)
+        t.ego_merge_lane = self.route.pending_change(self.route_index) if waiting else -1
 
     def _vehicle_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(N+1, 2) positions and (N+1,) headings of all vehicles, row 0 = the ego's true pose."""
