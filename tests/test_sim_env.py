@@ -57,6 +57,7 @@ def test_frames_are_not_blank_and_change_as_the_ego_moves():
         ({"traffic": {"idm": 1}}, "unknown traffic keys"),
         ({"lights": {"min_green_s": 20.0}}, "min_green_s"),
         ({"town": {**TINY["town"], "lanes": 0}}, "lanes must be >= 1"),
+        ({"town": {**TINY["town"], "lanes": 3}}, "town.lanes=3 is not supported: use 1 or 2"),
         ({"traffic": {"lane_change_s": 0.0}}, "traffic.lane_change_s must be > 0"),
     ],
 )

@@ -123,6 +123,13 @@ class SimConfig:
             raise ValueError(
                 f"unknown town '{self.town.get('type')}'; valid names: {', '.join(TOWNS.names())}"
             )
+        if int(self.town.get("lanes", 1)) > 2:
+            # the middle lane of a T junction's stem would have no movement (left leaves from the
+            # inner lane, right from the outer one, and there is no straight on)
+            raise ValueError(
+                f"town.lanes={self.town['lanes']} is not supported: use 1 or 2 lanes per direction "
+                "(with 3 or more, a middle lane at a T junction has no turn to take)"
+            )
         if self.expert.get("type") not in EXPERTS:
             raise ValueError(
                 f"unknown expert '{self.expert.get('type')}'; valid names: {', '.join(EXPERTS.names())}"
