@@ -190,3 +190,17 @@ def test_a_long_waiting_turner_claims_its_movement(claim_s: float | None, admitt
     lights = np.full(town.n_lanes, GREEN, np.int8)
     traffic.admit(lights, np.zeros(town.n_lanes, bool), 0.1)
     assert set(np.flatnonzero(traffic.admitted[1:3]) + 1) == admitted
+
+
+def test_a_car_moving_over_follows_and_is_followed_in_both_lanes() -> None:
+    town = build_grid_town(**{k: v for k, v in TWO_LANES.items() if k != "type"})
+    outer = _outer_lane(town)
+    inner = int(town.side_lanes[outer, 0])
+    # row 1 has just pulled out of the outer lane, from behind row 2 standing there; row 3 follows
+    traffic = _two_lane_traffic({1: (inner, 20.0, 7.0), 2: (outer, 32.0, 0.0), 3: (outer, 8.0, 7.0)}, (2,))
+    traffic.lat[1] = town.lane_width  # still over the outer lane, right of its new lane's centre
+    traffic.update_leaders(np.full(len(traffic.s), FAR_M))
+    assert traffic.leader[1] == 2 and traffic.leader[3] == 1
+    traffic.lat[1] = 0.5  # moved over: the lanes are separate again
+    traffic.update_leaders(np.full(len(traffic.s), FAR_M))
+    assert traffic.leader[1] != 2 and traffic.leader[3] == 2

@@ -49,7 +49,7 @@ dagger:
   evaluate: false  # only the shipped iteration is scored on the suite (time budget)
   # ship the iteration that drives best on a slice of both suites, not the last one: one iteration can
   # move the tiny suite from 28/30 to 18/30 (docs/benchmark.md, "Why the training seeds spread");
-  # iterations 2-5 x 18 episodes, ~8 min. Seeds apart from the in-loop suite's and the final evaluation's.
+  # iterations 2-5 x 18 episodes, 1-2 min each. Seeds apart from the in-loop suite's and the final evaluation's.
   select:
     first: 2
     suites:

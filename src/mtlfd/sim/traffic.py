@@ -34,7 +34,10 @@ beats staying by ``lane_change_gain``, and neither the new nor the old follower 
 harder than ``lane_change_safe_brake``. The change is instant in the lane tables (the new follower
 follows it at once) and continuous on the road: the vehicle keeps a lateral offset from its new lane's
 centreline that it drives down to zero in ``lane_change_s``, so its pose, its footprint in collision
-tests and its image move over smoothly.
+tests and its image move over smoothly. While it still overlaps the lane it left (and the ego while
+it moves over, row 0's ``lat``), it straddles both: it follows the vehicle ahead in either lane, and
+the vehicle behind it in either lane follows it. Without that, a car that pulled out from behind the
+stopped ego drove into its rear while moving over (6 of 7 collisions in 100 two-lane episodes).
 
 NPCs let the ego in: while it waits to change into a side lane for its turn (``ego_merge_lane``), an
 NPC behind it in that lane, within ``MERGE_COURTESY_M``, that can still stop comfortably short of the
@@ -312,6 +315,7 @@ class Traffic:
         gap = np.where(has, gap, FAR_M)
         leader, gap = self._diverging_leaders(tail, first_id, leader, gap)
         leader, gap = self._let_ego_in(leader, gap)
+        leader, gap = self._straddling(leader, gap)
         gap = np.where((leader == 0) & ~self.ego_on_route, gap - HEAD_ON_M, gap)
         lead_v = np.where(leader >= 0, self.v[np.maximum(leader, 0)], 0.0)
         # Stop line: a vehicle not admitted stops 1 m before the end of a road lane.
@@ -325,6 +329,29 @@ class Traffic:
             leader = np.where(closer, -1, leader)
         self.gap, self.lead_v, self.leader = gap, lead_v, leader
         self._first_id = first_id
+
+    def _straddling(self, leader: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vehicles still overlapping the side lane their lateral offset points to (a lane change in
+        progress) follow that lane's vehicle ahead, and its vehicle behind follows them."""
+        town, s, half = self.town, self.s, 0.5 * self.length
+        rows = np.flatnonzero(np.abs(self.lat) > town.lane_width - 0.5 * (self.width + 2.0))
+        if len(rows) == 0 or town.lanes_per_direction < 2:
+            return leader, gap
+        leader, gap = leader.copy(), gap.copy()
+        order = np.lexsort((s, self.lane))
+        key = self.lane[order] * 1.0e4 + s[order]
+        for r in rows:
+            other = int(town.side_lanes[self.lane[r], 1 if self.lat[r] > 0 else 0])
+            if other < 0:
+                continue
+            pos = int(np.searchsorted(key, other * 1.0e4 + s[r]))
+            ahead = order[pos] if pos < len(order) and self.lane[order[pos]] == other else -1
+            behind = order[pos - 1] if pos > 0 and self.lane[order[pos - 1]] == other else -1
+            if ahead >= 0 and s[ahead] - s[r] - half[ahead] - half[r] < gap[r]:
+                gap[r], leader[r] = s[ahead] - s[r] - half[ahead] - half[r], ahead
+            if behind >= 0 and s[r] - s[behind] - half[r] - half[behind] < gap[behind]:
+                gap[behind], leader[behind] = s[r] - s[behind] - half[r] - half[behind], r
+        return leader, gap
 
     def _let_ego_in(self, leader: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """NPCs behind the ego in the lane it waits to change into stop short of the slot beside it."""

@@ -177,8 +177,11 @@ class World:
             t.lane[0], t.s[0], t.v[0] = opp, town.length[opp] - self.lane_s, -self.ego.speed
             t.next_lane[0] = town.successors[opp][0]
             t.ego_on_route, t.ego_may_enter, t.ego_merge_lane = False, False, -1
+            t.lat[0] = 0.0
             return
         t.lane[0], t.s[0], t.v[0] = self.lane, self.lane_s, self.ego.speed
+        if town.lanes_per_direction > 1:
+            t.lat[0] = self.lateral  # moving over into a side lane, it straddles both (traffic.py)
         nxt = self.route.next_road_step(self.route_index)
         # before a lane change the ego's movement leaves from the other lane: it asks for no admission
         changing = self.route.pending_change(self.route_index) >= 0
