@@ -334,24 +334,31 @@ class Traffic:
         """Vehicles still overlapping the side lane their lateral offset points to (a lane change in
         progress) follow that lane's vehicle ahead, and its vehicle behind follows them."""
         town, s, half = self.town, self.s, 0.5 * self.length
+        if town.lanes_per_direction < 2:
+            return leader, gap
         rows = np.flatnonzero(np.abs(self.lat) > town.lane_width - 0.5 * (self.width + 2.0))
-        if len(rows) == 0 or town.lanes_per_direction < 2:
+        others = town.side_lanes[self.lane[rows], np.where(self.lat[rows] > 0, 1, 0)]
+        rows, others = rows[others >= 0], others[others >= 0]
+        if len(rows) == 0:
             return leader, gap
         leader, gap = leader.copy(), gap.copy()
-        order = np.lexsort((s, self.lane))
-        key = self.lane[order] * 1.0e4 + s[order]
-        for r in rows:
-            other = int(town.side_lanes[self.lane[r], 1 if self.lat[r] > 0 else 0])
-            if other < 0:
-                continue
-            pos = int(np.searchsorted(key, other * 1.0e4 + s[r]))
-            ahead = order[pos] if pos < len(order) and self.lane[order[pos]] == other else -1
-            behind = order[pos - 1] if pos > 0 and self.lane[order[pos - 1]] == other else -1
+        for r, ahead, behind in zip(rows, *self._around(others, s[rows]), strict=True):
             if ahead >= 0 and s[ahead] - s[r] - half[ahead] - half[r] < gap[r]:
                 gap[r], leader[r] = s[ahead] - s[r] - half[ahead] - half[r], ahead
             if behind >= 0 and s[r] - s[behind] - half[r] - half[behind] < gap[behind]:
                 gap[behind], leader[behind] = s[r] - s[behind] - half[r] - half[behind], r
         return leader, gap
+
+    def _around(self, lanes: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rows of the nearest vehicle ahead of and behind arc length ``s`` on ``lanes`` (-1: none)."""
+        order = np.lexsort((self.s, self.lane))
+        key = self.lane[order] * 1.0e4 + self.s[order]
+        pos = np.searchsorted(key, lanes * 1.0e4 + s)
+        ahead = order[np.minimum(pos, len(order) - 1)]
+        behind = order[np.maximum(pos - 1, 0)]
+        ahead = np.where((pos < len(order)) & (self.lane[ahead] == lanes), ahead, -1)
+        behind = np.where((pos > 0) & (self.lane[behind] == lanes), behind, -1)
+        return ahead, behind
 
     def _let_ego_in(self, leader: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """NPCs behind the ego in the lane it waits to change into stop short of the slot beside it."""
@@ -421,19 +428,13 @@ class Traffic:
         able &= town.length[lane] - s > LANE_CHANGE_BEFORE_END_M
         own = self.idm()
         v0 = np.maximum(self.desired_speed(), 0.1)
-        order = np.lexsort((s, lane))
-        key = lane[order] * 1.0e4 + s[order]
         best_gain, best_lane = np.full(len(lane), -np.inf), np.full(len(lane), -1)
         for side in (0, 1):
             target = town.side_lanes[lane, side]
             cand = np.flatnonzero(able & (target >= 0))
             if len(cand) == 0:
                 continue
-            pos = np.searchsorted(key, target[cand] * 1.0e4 + s[cand])
-            ahead = order[np.minimum(pos, len(order) - 1)]
-            ahead = np.where((pos < len(order)) & (lane[ahead] == target[cand]), ahead, -1)
-            behind = order[np.maximum(pos - 1, 0)]
-            behind = np.where((pos > 0) & (lane[behind] == target[cand]), behind, -1)
+            ahead, behind = self._around(target[cand], s[cand])
             half = 0.5 * self.length
             gap_ahead = np.where(ahead >= 0, s[ahead] - s[cand] - half[ahead] - half[cand], FAR_M)
             gap_ahead = np.minimum(gap_ahead, town.length[lane[cand]] - s[cand] - 1.0 - half[cand])
@@ -448,7 +449,7 @@ class Traffic:
             ok = safe & (gain > p.lane_change_gain) & (gain > best_gain[cand])
             best_gain[cand[ok]], best_lane[cand[ok]] = gain[ok], target[cand][ok]
         movers = np.flatnonzero(best_lane >= 0)
-        movers = movers[self._old_follower_safe(movers, order)]
+        movers = movers[self._old_follower_safe(movers)]
         if len(movers):
             left = town.side_lanes[lane[movers], 0] == best_lane[movers]
             self.lat[movers] += np.where(left, 1.0, -1.0) * town.lane_width  # still where it was
@@ -458,14 +459,13 @@ class Traffic:
             self.lane_changes += len(movers)
         return movers
 
-    def _old_follower_safe(self, movers: np.ndarray, order: np.ndarray) -> np.ndarray:
+    def _old_follower_safe(self, movers: np.ndarray) -> np.ndarray:
         """(M,) True where the vehicle behind a mover in the lane it leaves has room for the rear it still
         shows there while it moves over (at least its standstill gap plus one second of closing)."""
-        lane, s = self.lane, self.s
-        rank = np.empty(len(order), np.int64)
-        rank[order] = np.arange(len(order))
-        behind = order[np.maximum(rank[movers] - 1, 0)]
-        has = (rank[movers] > 0) & (lane[behind] == lane[movers])
+        s = self.s
+        behind = self._around(self.lane[movers], s[movers])[1]  # its own key sorts first: the one behind
+        has = behind >= 0
+        behind = np.maximum(behind, 0)
         gap = s[movers] - s[behind] - 0.5 * (self.length[movers] + self.length[behind])
         closing = np.maximum(self.v[behind] - self.v[movers], 0.0)
         return ~has | (gap > self.p.min_gap_m + closing * 1.0 + 2.0)
