@@ -27,9 +27,11 @@ dagger:
   drive: last  # the checkpoint of an iteration that drives the next rollouts and is scored: last | best
   workers: 2  # parallel rollout / evaluation processes
   evaluate: true  # score every iteration closed-loop on the suite (false: only the last)
-  # the expert takes over for takeover_s when the policy drifts out of its lane or stalls where the
-  # expert would drive (null: the policy drives until a collision / off-road ends the episode)
-  safety: {max_lateral_m: 1.0, stall_s: 2.0, stall_speed_ms: 0.5, go_throttle: 0.2, takeover_s: 3.0}
+  # the expert takes over for takeover_s when the policy drifts out of its lane, stalls where the
+  # expert would drive, or (brake_gap set) brakes brake_gap less than the expert for brake_s while
+  # moving (null: the policy drives until a collision / off-road ends the episode)
+  safety: {max_lateral_m: 1.0, stall_s: 2.0, stall_speed_ms: 0.5, go_throttle: 0.2, takeover_s: 3.0,
+           brake_gap: null, brake_s: 0.5}
   start: null  # a trained checkpoint to use as iteration 0's policy instead of training one
   # which iteration ships as RUN/policy.ckpt (mtlfd.dagger.select): null = the last one, or
   # {first: K, suites: {name: [mtlfd-evaluate overrides], ...}}: iterations K.. are scored closed-loop on

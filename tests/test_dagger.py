@@ -79,6 +79,37 @@ def test_a_policy_leaving_its_lane_is_taken_over() -> None:
     assert attrs["done_reason"] in ("offroad", "collision")  # without it the rollout ends in the kerb
 
 
+class NoBrakeExpert:
+    """The expert's steering and throttle, never its brake: rear-ends what the expert would stop for."""
+
+    def __init__(self) -> None:
+        from mtlfd.eval.policy import ExpertPolicy
+
+        self.expert = ExpertPolicy()
+
+    def reset(self, env=None) -> None:
+        self.expert.reset(env)
+
+    def act(self, obs) -> np.ndarray:
+        return self.expert.act(obs) * np.array([1.0, 1.0, 0.0], np.float32)
+
+
+def test_a_policy_that_does_not_brake_where_the_expert_does_is_taken_over() -> None:
+    sim = tiny_sim_cfg()
+    sim.update(render=False)  # the expert reads the world, not the camera
+
+    def drive(safety: Safety) -> tuple[dict, MixingActor]:
+        actor = MixingActor(NoBrakeExpert(), beta=0.0, safety=safety)
+        _, attrs = record_episode(sim, seed=0, max_frames=240, annotators={"primitives": {}}, actor=actor)
+        return attrs, actor
+
+    attrs, actor = drive(Safety())  # the rule is off by default
+    assert attrs["done_reason"] == "collision" and actor.stats["takeovers"] == 0
+    attrs, actor = drive(Safety(brake_gap=0.5))
+    assert actor.stats["takeover_reasons"].get("late_brake", 0) >= 1
+    assert attrs["done_reason"] != "collision"  # the expert braked in time, the rollout went on
+
+
 def test_prepare_links_demos_and_holds_out_whole_last_episodes(tmp_path: Path) -> None:
     demos = make_synthetic_store(tmp_path / "demos", [40, 40, 40, 40, 20])
     data, val = collect.prepare(tmp_path / "run", demos, val_fraction=0.2)
@@ -104,6 +135,7 @@ def test_prepare_links_demos_and_holds_out_whole_last_episodes(tmp_path: Path) -
         ({"episodes": 0}, "dagger.episodes must be >= 1"),
         ({"typo": 1}, "unknown dagger settings ['typo']"),
         ({"safety": {"stall_s": -1.0}}, "dagger.safety.stall_s must be > 0"),
+        ({"safety": {"brake_gap": 1.5}}, "dagger.safety.brake_gap must be in (0, 1]"),
         ({"start": "/nowhere.ckpt"}, "dagger.start=/nowhere.ckpt does not exist"),
     ],
 )

@@ -5,8 +5,9 @@ whoever drives) and proposes controls. With probability ``beta`` the expert's cl
 instead (Ross et al., 2011: beta_0 = 1 is pure demonstration, beta = 0 pure on-policy). The recorded
 label is always the expert's clean action, whatever was executed.
 
-Safety (SafeDAgger-style, Zhang & Cho 2017): a rollout that has drifted out of its lane or stalls
-where the expert would drive gains nothing by continuing in that state, and an episode that ends at
+Safety (SafeDAgger-style, Zhang & Cho 2017): a rollout that has drifted out of its lane, stalls
+where the expert would drive, or (optionally) keeps rolling where the expert brakes hard gains nothing
+by continuing in that state, and an episode that ends at
 the first mistake only teaches the first mistake. So instead of ending the episode, the expert takes
 over for ``takeover_s`` simulated seconds and then hands back; those recovery frames are exactly the
 states behaviour cloning never sees. Collisions and leaving the road still end the episode (the
@@ -21,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-#: Index of the throttle in a (steer, throttle, brake) control vector.
-_THROTTLE = 1
+#: Indices of the throttle and the brake in a (steer, throttle, brake) control vector.
+_THROTTLE, _BRAKE = 1, 2
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,10 @@ class Safety:
         stall_speed_ms: m/s below which the car counts as standing.
         go_throttle: expert throttle above which the expert would be driving.
         takeover_s: how long (simulated s) the expert then drives before handing back.
+        brake_gap: the expert's brake has exceeded the policy's by this much for ``brake_s`` while the
+            car moves: the policy is about to rear-end a queue or enter a junction it must yield at
+            (the traffic cell's collisions). ``None`` (the default) disables the rule.
+        brake_s: how long the brake gap must last (s), so one late frame is not a takeover.
     """
 
     max_lateral_m: float = 1.0
@@ -44,11 +49,19 @@ class Safety:
     stall_speed_ms: float = 0.5
     go_throttle: float = 0.2
     takeover_s: float = 3.0
+    brake_gap: float | None = None
+    brake_s: float = 0.5
 
     def __post_init__(self) -> None:
         for key, value in asdict(self).items():
+            if key == "brake_gap" and value is None:
+                continue
             if not value > 0:  # also rejects NaN
                 raise ValueError(f"dagger.safety.{key} must be > 0, got {value}")
+        if self.brake_gap is not None and self.brake_gap > 1:
+            raise ValueError(
+                f"dagger.safety.brake_gap must be in (0, 1] (brakes are in [0, 1]), got {self.brake_gap}"
+            )
 
 
 class MixingActor:
@@ -77,9 +90,10 @@ class MixingActor:
         self.rng = np.random.default_rng([int(seed), self.rng_seed, 11])
         self.takeover_left_s = 0.0
         self.stalled_s = 0.0
+        self.late_brake_s = 0.0
         self.stats = {"policy_frames": 0, "expert_frames": 0, "takeovers": 0, "takeover_reasons": {}}
 
-    def _takeover_reason(self, clean: np.ndarray, world: Any, dt: float) -> str | None:
+    def _takeover_reason(self, clean: np.ndarray, proposed: np.ndarray, world: Any, dt: float) -> str | None:
         """Why the expert should take the wheel now (``None``: the policy keeps driving)."""
         rules = self.safety
         if rules is None:
@@ -91,6 +105,11 @@ class MixingActor:
         self.stalled_s = self.stalled_s + dt if (standing and wants_to_go) else 0.0
         if self.stalled_s >= rules.stall_s:
             return "stall"
+        if rules.brake_gap is not None:
+            late = not standing and float(clean[_BRAKE] - proposed[_BRAKE]) >= rules.brake_gap
+            self.late_brake_s = self.late_brake_s + dt if late else 0.0
+            if self.late_brake_s >= rules.brake_s - 1e-9:
+                return "late_brake"
         return None
 
     def __call__(
@@ -103,13 +122,13 @@ class MixingActor:
             self.takeover_left_s -= dt
             expert_turn = True
         elif not expert_turn:
-            reason = self._takeover_reason(clean, world, dt)
+            reason = self._takeover_reason(clean, proposed, world, dt)
             if reason is not None:
                 self.stats["takeovers"] += 1
                 reasons = self.stats["takeover_reasons"]
                 reasons[reason] = reasons.get(reason, 0) + 1
                 self.takeover_left_s = self.safety.takeover_s - dt
-                self.stalled_s = 0.0
+                self.stalled_s = self.late_brake_s = 0.0
                 expert_turn = True
         self.stats["expert_frames" if expert_turn else "policy_frames"] += 1
         if expert_turn:
