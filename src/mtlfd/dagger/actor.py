@@ -6,11 +6,11 @@ instead (Ross et al., 2011: beta_0 = 1 is pure demonstration, beta = 0 pure on-p
 label is always the expert's clean action, whatever was executed.
 
 Safety (SafeDAgger-style, Zhang & Cho 2017): a rollout that has drifted out of its lane, stalls
-where the expert would drive, or (optionally) keeps rolling where the expert brakes hard gains nothing
-by continuing in that state, and an episode that ends at
-the first mistake only teaches the first mistake. So instead of ending the episode, the expert takes
-over for ``takeover_s`` simulated seconds and then hands back; those recovery frames are exactly the
-states behaviour cloning never sees. Collisions and leaving the road still end the episode (the
+where the expert would drive, or (optionally) keeps rolling where the expert brakes hard gains
+nothing by continuing in that state, and an episode that ends at the first mistake only teaches the
+first mistake. So instead of ending the episode, the expert takes over for ``takeover_s``
+simulated seconds and then hands back; those recovery frames are exactly the states behaviour
+cloning never sees. Collisions and leaving the road still end the episode (the
 env terminates it), since nothing after a crash is a state worth learning from.
 """
 
@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-#: Indices of the throttle and the brake in a (steer, throttle, brake) control vector.
-_THROTTLE, _BRAKE = 1, 2
+from mtlfd.names import CONTROLS
+
+_THROTTLE, _BRAKE = CONTROLS.index("throttle"), CONTROLS.index("brake")
 
 
 @dataclass(frozen=True)
