@@ -1,0 +1,81 @@
+"""``benchmarks/control_fit.py``: every policy on every run's frames, grouped by the expert's brake."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from fixtures_data import synthetic_episode
+from test_eval_policy import H, W, _module, save_checkpoint
+
+from mtlfd.data import store
+from mtlfd.paths import REPO_ROOT
+
+SCRIPT = REPO_ROOT / "benchmarks" / "control_fit.py"
+
+
+def _control_fit():
+    """The benchmark script as a module (``benchmarks/`` is not a package)."""
+    spec = importlib.util.spec_from_file_location("control_fit", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["control_fit"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(root: Path, seed: int) -> Path:
+    """A run folder like ``mtlfd-dagger``'s: two demonstration episodes, two iteration-3 rollouts."""
+    data = root / "data"
+    store.create_store(
+        data, {"sim": {"synthetic": True}, "base_seed": 0, "annotators": None, "max_frames": None}
+    )
+    for index, attrs in enumerate(
+        [{}, {}, {"source": "dagger", "iteration": 3}, {"source": "dagger", "iteration": 3}]
+    ):
+        episode = synthetic_episode(30, height=H, width=W, seed=10 * seed + index)
+        store.write_episode(data, index, episode, {"seed": index, **attrs})
+    store.refresh_card(data)
+    save_checkpoint(_module(), root / "policy.ckpt")
+    return root
+
+
+def test_rollout_mask_keeps_only_the_later_iterations(tmp_path: Path) -> None:
+    demos = store.DemoStore(_run(tmp_path / "a", 0) / "data")
+    _, starts = demos.load(["speed"])
+    fit = _control_fit()
+    assert fit.rollout_mask(demos, starts, None).all()
+    assert fit.rollout_mask(demos, starts, 3).tolist() == [False] * 60 + [True] * 60
+    assert not fit.rollout_mask(demos, starts, 4).any()
+
+
+def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -> None:
+    runs = [_run(tmp_path / name, seed) for seed, name in enumerate(("a", "b"))]
+    out = tmp_path / "fit"
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--runs", *map(str, runs), "--from-iteration", "3", "--windows", "4",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    results = json.loads(out.with_suffix(".json").read_text())["results"]
+    assert sorted((r["policy"], r["data"], r["own"]) for r in results) == [
+        (str(p), str(d), p == d) for p in runs for d in runs
+    ]
+    for r in results:
+        hard, none = r["fit"]["hard_brake"], r["fit"]["no_brake"]
+        assert 1 <= hard["frames"] <= 4 and hard["expert_brake"] >= 0.9
+        assert 1 <= none["frames"] <= 4 and none["expert_brake"] <= 0.1
+        assert 0.0 <= hard["policy_brakes_above_half"] <= 1.0
+    assert "| yes |" in out.with_suffix(".md").read_text()
+
+
+def test_a_run_folder_without_a_policy_is_one_sentence(tmp_path: Path) -> None:
+    (tmp_path / "data").mkdir()
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--runs", str(tmp_path)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode != 0
+    assert f"{tmp_path / 'policy.ckpt'} does not exist" in done.stderr
