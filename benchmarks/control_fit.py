@@ -37,24 +37,25 @@ from mtlfd.data.datamodule import frames_to_float
 from mtlfd.data.store import DemoStore
 from mtlfd.data.windows import load_windows
 from mtlfd.eval.policy import Policy
-from mtlfd.names import CONTROLS
+from mtlfd.names import BRAKE, CONTROLS
 
 RESULTS = Path(__file__).parent / "results"
-_BRAKE = CONTROLS.index("brake")
 #: Frame groups by the expert's (clean) brake label.
 GROUPS: dict[str, Any] = {"hard_brake": lambda b: b >= 0.9, "no_brake": lambda b: b <= 0.1}
 
 
-def rollout_mask(store: DemoStore, starts: np.ndarray, from_iteration: int | None) -> np.ndarray:
-    """Per-frame bool: the frame is kept (every frame, or DAgger rollouts of iterations >= K)."""
-    keep = np.ones(int(starts[-1]), bool)
+def rollout_mask(store: DemoStore, episode_index: np.ndarray, from_iteration: int | None) -> np.ndarray:
+    """Per-frame bool from the frames' episode indices: every frame is kept, or with
+    ``from_iteration`` only those of DAgger rollouts of iterations >= K."""
     if from_iteration is None:
-        return keep
-    for i, episode in enumerate(store.episodes):
-        attrs = store.attrs(episode)
-        rollout = attrs.get("source") == "dagger" and int(attrs.get("iteration", 0)) >= from_iteration
-        keep[starts[i] : starts[i + 1]] = rollout
-    return keep
+        return np.ones(len(episode_index), bool)
+    rollouts = [
+        episode
+        for episode in store.episodes
+        if store.attrs(episode).get("source") == "dagger"
+        and int(store.attrs(episode).get("iteration", 0)) >= from_iteration
+    ]
+    return np.isin(episode_index, rollouts)
 
 
 def group_windows(
@@ -62,9 +63,8 @@ def group_windows(
 ) -> tuple[Any, dict[str, np.ndarray]]:
     """The dataset's windows and, per group, up to ``windows`` sampled window indices."""
     dataset, _, store = load_windows(str(data), history, 0.0, memory_budget_gb=16.0)
-    _, starts = store.load(["speed"])
-    kept = rollout_mask(store, starts, from_iteration)[dataset.ends]
-    brake = dataset.labels["controls"][dataset.ends, _BRAKE]
+    kept = rollout_mask(store, dataset.ids["episode_index"][dataset.ends], from_iteration)
+    brake = dataset.labels["controls"][dataset.ends, BRAKE]
     rng = np.random.default_rng(seed)
     groups = {}
     for name, rule in GROUPS.items():
@@ -88,8 +88,8 @@ def fit_row(policy: Policy, dataset: Any, groups: Mapping[str, np.ndarray]) -> d
     """Per group: frames, the expert's and the policy's mean brake, the share braking above 0.5."""
     row: dict[str, Any] = {}
     for name, indices in groups.items():
-        predicted = predict(policy, dataset, indices)[:, _BRAKE]
-        expert = dataset.labels["controls"][dataset.ends[indices], _BRAKE]
+        predicted = predict(policy, dataset, indices)[:, BRAKE]
+        expert = dataset.labels["controls"][dataset.ends[indices], BRAKE]
         row[name] = {
             "frames": len(indices),
             "expert_brake": float(expert.mean()) if len(indices) else None,

@@ -12,6 +12,7 @@ from fixtures_data import synthetic_episode
 from test_eval_policy import H, W, _module, save_checkpoint
 
 from mtlfd.data import store
+from mtlfd.data.windows import frame_ids
 from mtlfd.paths import REPO_ROOT
 
 SCRIPT = REPO_ROOT / "benchmarks" / "control_fit.py"
@@ -45,10 +46,11 @@ def _run(root: Path, seed: int) -> Path:
 def test_rollout_mask_keeps_only_the_later_iterations(tmp_path: Path) -> None:
     demos = store.DemoStore(_run(tmp_path / "a", 0) / "data")
     _, starts = demos.load(["speed"])
+    episode_index = frame_ids(list(demos.episodes), starts)["episode_index"]
     fit = _control_fit()
-    assert fit.rollout_mask(demos, starts, None).all()
-    assert fit.rollout_mask(demos, starts, 3).tolist() == [False] * 60 + [True] * 60
-    assert not fit.rollout_mask(demos, starts, 4).any()
+    assert fit.rollout_mask(demos, episode_index, None).all()
+    assert fit.rollout_mask(demos, episode_index, 3).tolist() == [False] * 60 + [True] * 60
+    assert not fit.rollout_mask(demos, episode_index, 4).any()
 
 
 def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -> None:

@@ -39,6 +39,8 @@ COMMANDS: tuple[str, ...] = ("follow", "left", "right", "straight")
 
 #: Continuous controls: steer in [-1, 1] (positive = right), throttle and brake in [0, 1].
 CONTROLS: tuple[str, ...] = ("steer", "throttle", "brake")
+#: Columns of the throttle and the brake in a control vector.
+THROTTLE, BRAKE = CONTROLS.index("throttle"), CONTROLS.index("brake")
 
 #: Caps used to fill "nothing there" entries and to scale regressions (metres / m/s).
 DISTANCE_CAP_M: float = 50.0

@@ -22,9 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from mtlfd.names import CONTROLS
-
-_THROTTLE, _BRAKE = CONTROLS.index("throttle"), CONTROLS.index("brake")
+from mtlfd.names import BRAKE, THROTTLE
 
 
 @dataclass(frozen=True)
@@ -101,13 +99,13 @@ class MixingActor:
             return None
         if abs(float(world.lateral)) > rules.max_lateral_m:
             return "off_lane"
-        wants_to_go = float(clean[_THROTTLE]) > rules.go_throttle
+        wants_to_go = float(clean[THROTTLE]) > rules.go_throttle
         standing = float(world.ego.speed) < rules.stall_speed_ms
         self.stalled_s = self.stalled_s + dt if (standing and wants_to_go) else 0.0
         if self.stalled_s >= rules.stall_s:
             return "stall"
         if rules.brake_gap is not None:
-            late = not standing and float(clean[_BRAKE] - proposed[_BRAKE]) >= rules.brake_gap
+            late = not standing and float(clean[BRAKE] - proposed[BRAKE]) >= rules.brake_gap
             self.late_brake_s = self.late_brake_s + dt if late else 0.0
             if self.late_brake_s >= rules.brake_s - 1e-9:
                 return "late_brake"

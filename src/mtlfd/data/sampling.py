@@ -22,9 +22,8 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from mtlfd.names import CONTROLS, PRIMITIVES
+from mtlfd.names import BRAKE, PRIMITIVES, THROTTLE
 
-_THROTTLE, _BRAKE = CONTROLS.index("throttle"), CONTROLS.index("brake")
 
 
 def _primitive(*names: str) -> Callable[[Mapping[str, np.ndarray]], np.ndarray]:
@@ -35,11 +34,11 @@ def _primitive(*names: str) -> Callable[[Mapping[str, np.ndarray]], np.ndarray]:
 #: Event name -> per-frame boolean from the label arrays.
 EVENTS: dict[str, Callable[[Mapping[str, np.ndarray]], np.ndarray]] = {
     "start": lambda labels: (
-        (np.asarray(labels["speed"]) < 0.5) & (np.asarray(labels["controls"])[:, _THROTTLE] > 0.2)
+        (np.asarray(labels["speed"]) < 0.5) & (np.asarray(labels["controls"])[:, THROTTLE] > 0.2)
     ),
     "turn": _primitive("turn_left", "turn_right"),
     "halt": _primitive("halt"),
-    "brake": lambda labels: np.asarray(labels["controls"])[:, _BRAKE] > 0.1,
+    "brake": lambda labels: np.asarray(labels["controls"])[:, BRAKE] > 0.1,
 }
 
 
