@@ -2,24 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
+from fixtures_scripts import load_script
 
-from mtlfd.paths import REPO_ROOT
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("bad_inputs", REPO_ROOT / "scripts" / "bad_inputs.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bad_inputs"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bad_inputs = _script()
+bad_inputs = load_script("scripts/bad_inputs.py")
 CASES = {case.id: case for case in bad_inputs.CASES}
 
 

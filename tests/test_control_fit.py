@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 from fixtures_data import synthetic_episode
+from fixtures_scripts import load_script
 from test_eval_policy import H, W, _module, save_checkpoint
 
 from mtlfd.data import store
@@ -16,15 +16,6 @@ from mtlfd.data.windows import frame_ids
 from mtlfd.paths import REPO_ROOT
 
 SCRIPT = REPO_ROOT / "benchmarks" / "control_fit.py"
-
-
-def _control_fit():
-    """The benchmark script as a module (``benchmarks/`` is not a package)."""
-    spec = importlib.util.spec_from_file_location("control_fit", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["control_fit"] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def _run(root: Path, seed: int) -> Path:
@@ -47,7 +38,7 @@ def test_rollout_mask_keeps_only_the_later_iterations(tmp_path: Path) -> None:
     demos = store.DemoStore(_run(tmp_path / "a", 0) / "data")
     _, starts = demos.load(["speed"])
     episode_index = frame_ids(list(demos.episodes), starts)["episode_index"]
-    fit = _control_fit()
+    fit = load_script("benchmarks/control_fit.py")
     assert fit.rollout_mask(demos, episode_index, None).all()
     assert fit.rollout_mask(demos, episode_index, 3).tolist() == [False] * 60 + [True] * 60
     assert not fit.rollout_mask(demos, episode_index, 4).any()

@@ -2,24 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-
 import numpy as np
 import pytest
+from fixtures_scripts import load_script
 
-from mtlfd.paths import REPO_ROOT
 from mtlfd.sim.config import SimConfig
 
 
 def _fuzz():
     """The benchmark script as a module (``benchmarks/`` is not a package)."""
-    path = REPO_ROOT / "benchmarks" / "sim_fuzz.py"
-    spec = importlib.util.spec_from_file_location("sim_fuzz", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["sim_fuzz"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/sim_fuzz.py")
 
 
 def test_sampled_overrides_are_valid_configs() -> None:

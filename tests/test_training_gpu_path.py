@@ -7,6 +7,7 @@ import logging
 
 import pytest
 import torch
+from fixtures_scripts import load_script
 from fixtures_training import SMALL_RUN, SyntheticDataModule, synthetic_batch
 from hydra import compose, initialize_config_dir
 
@@ -106,13 +107,7 @@ def test_durations_read_at_a_glance() -> None:
 
 def test_gpu_benchmark_runs_every_row_kind_on_the_cpu(tmp_path) -> None:
     """benchmarks/gpu_train.py --smoke: data-only, pipeline, model-only and latency rows, tiny sizes."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "gpu_train.py"
-    spec = importlib.util.spec_from_file_location("gpu_train", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("benchmarks/gpu_train.py")
     results = bench.main(["--smoke", "--out", str(tmp_path)])
     kinds = [r["row"] for r in results["training"]]
     assert kinds == ["data only, 0 workers", "data only, 1 workers", "pipeline", "model only"]
