@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from mtlfd.dagger.collect import rollout_attrs
 from mtlfd.data.datamodule import frames_to_float
 from mtlfd.data.store import DemoStore
 from mtlfd.data.windows import load_windows
@@ -49,13 +50,7 @@ def rollout_mask(store: DemoStore, episode_index: np.ndarray, from_iteration: in
     ``from_iteration`` only those of DAgger rollouts of iterations >= K."""
     if from_iteration is None:
         return np.ones(len(episode_index), bool)
-    rollouts = [
-        episode
-        for episode in store.episodes
-        if store.attrs(episode).get("source") == "dagger"
-        and int(store.attrs(episode).get("iteration", 0)) >= from_iteration
-    ]
-    return np.isin(episode_index, rollouts)
+    return np.isin(episode_index, list(rollout_attrs(store, from_iteration)))
 
 
 def group_windows(

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from mtlfd.dagger.collect import rollout_attrs
 from mtlfd.data.store import DemoStore
 from mtlfd.names import AFFORDANCES, BRAKE
 
@@ -43,26 +44,14 @@ HARD_BRAKE: float = 0.5
 _LEAD, _JUNCTION = AFFORDANCES.index("lead_distance"), AFFORDANCES.index("intersection_distance")
 
 
-def policy_rollouts(store: DemoStore, from_iteration: int) -> list[int]:
-    """Episodes of DAgger rollouts of iterations >= ``from_iteration`` with beta 0 (the policy drove
-    every step the expert did not take over)."""
-    return [
-        episode
-        for episode in store.episodes
-        if (attrs := store.attrs(episode)).get("source") == "dagger"
-        and int(attrs.get("iteration", 0)) >= from_iteration
-        and float(attrs.get("beta", 1.0)) == 0.0
-    ]
-
-
 def brake_block_start(expert_brake: np.ndarray, window: int) -> int | None:
     """The first frame of the expert's final run of hard-brake frames that reaches into the last
     ``window`` frames, or None when the expert does not brake hard there."""
     hard = expert_brake >= HARD_BRAKE
-    tail = np.flatnonzero(hard[-window:])
-    if not len(tail):
+    frames = np.flatnonzero(hard)
+    if not len(frames) or frames[-1] < len(hard) - window:
         return None
-    k = len(hard) - window + int(tail[-1]) if len(hard) >= window else int(tail[-1])
+    k = int(frames[-1])
     while k > 0 and hard[k - 1]:
         k -= 1
     return k
@@ -93,12 +82,14 @@ def classify(episode: Mapping[str, np.ndarray], window: int, near_m: float) -> d
     }
 
 
-def run_rows(store: DemoStore, episodes: Sequence[int], window: int, near_m: float) -> list[dict[str, Any]]:
-    """The classified rollouts among ``episodes`` that ended in a collision."""
+def run_rows(
+    store: DemoStore, rollouts: Mapping[int, Mapping[str, Any]], window: int, near_m: float
+) -> list[dict[str, Any]]:
+    """The classified rollouts (``{episode: attributes}``) that ended in a collision."""
     keys = ("controls", "executed", "affordances", "affordance_mask", "in_junction", "speed")
     rows = []
-    for episode in episodes:
-        if store.attrs(episode).get("done_reason") == "collision":
+    for episode, attrs in rollouts.items():
+        if attrs.get("done_reason") == "collision":
             arrays = {key: store.read(episode, key) for key in keys}
             rows.append({"episode": episode, **classify(arrays, window, near_m)})
     return rows
@@ -160,16 +151,17 @@ def main() -> None:
     rows, rollouts = [], 0
     for run in args.runs:
         store = DemoStore(run / "data")
-        episodes = policy_rollouts(store, args.from_iteration)
-        rollouts += len(episodes)
-        rows += [{"run": str(run), **r} for r in run_rows(store, episodes, args.window, args.lead_m)]
+        driven = rollout_attrs(store, args.from_iteration, beta=0.0)  # the policy drove (bar takeovers)
+        rollouts += len(driven)
+        rows += [{"run": str(run), **r} for r in run_rows(store, driven, args.window, args.lead_m)]
     per_class = summary(rows)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     payload = {"args": {k: str(v) for k, v in vars(args).items()}, "rollouts": rollouts,
                "classes": per_class, "episodes": rows}  # fmt: skip
     args.out.with_suffix(".json").write_text(json.dumps(payload, indent=1) + "\n")
-    args.out.with_suffix(".md").write_text(markdown(per_class, rollouts, args))
-    print(markdown(per_class, rollouts, args))
+    table = markdown(per_class, rollouts, args)
+    args.out.with_suffix(".md").write_text(table)
+    print(table)
 
 
 if __name__ == "__main__":

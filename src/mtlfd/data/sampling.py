@@ -25,7 +25,6 @@ import numpy as np
 from mtlfd.names import BRAKE, PRIMITIVES, THROTTLE
 
 
-
 def _primitive(*names: str) -> Callable[[Mapping[str, np.ndarray]], np.ndarray]:
     cols = [PRIMITIVES.index(n) for n in names]
     return lambda labels: (np.asarray(labels["primitives"])[:, cols] > 0.5).any(axis=1)
