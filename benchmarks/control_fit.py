@@ -15,8 +15,21 @@ mean brake, and the share of frames where the policy brakes above 0.5:
 the later iterations); without it every frame counts, demonstrations included. Frames are sampled,
 up to ``--windows`` per group, with a fixed seed.
 
+``--probe`` asks where a lost brake is lost, in perception or in control. Per run, a small MLP (the
+*probe*) learns the expert's brake from the ground-truth affordances (values where present, the
+presence mask), the speed and the command on ``--probe-frames`` frames of that run's aggregate. It is
+then scored on the other runs' groups (frames neither it nor the run's policy trained on) with:
+
+* ``ground truth``: the affordance labels, the probe's ceiling;
+* ``predicted``: every affordance and presence as the run's policy predicts them from the frames;
+* ``predicted <name>``: the labels, with only affordance ``<name>`` (value and presence) predicted.
+
+An affordance whose prediction alone costs the probe most of its hard brakes is the perception the
+policy lacks; a probe on predictions that brakes no more often than the control head says a control
+head reading those predictions directly would not brake more often either.
+
     .venv/bin/python benchmarks/control_fit.py --runs /tmp/ds4/run /tmp/ds5/run /tmp/ds6/run \\
-        --from-iteration 3
+        --from-iteration 3 --probe
 
 Each run folder is an ``mtlfd-dagger`` run (``policy.ckpt`` and ``data/``). Writes
 ``benchmarks/results/control_fit.json`` and ``.md`` (``--out`` to change).
@@ -36,9 +49,9 @@ import torch
 from mtlfd.dagger.collect import rollout_attrs
 from mtlfd.data.datamodule import frames_to_float
 from mtlfd.data.store import DemoStore
-from mtlfd.data.windows import load_windows
+from mtlfd.data.windows import load_labels, load_windows
 from mtlfd.eval.policy import Policy
-from mtlfd.names import BRAKE, CONTROLS
+from mtlfd.names import AFFORDANCES, BRAKE, COMMANDS, CONTROLS, SPEED_CAP_MS, affordance_scales
 
 RESULTS = Path(__file__).parent / "results"
 #: Frame groups by the expert's (clean) brake label.
@@ -69,21 +82,31 @@ def group_windows(
 
 
 @torch.inference_mode()
-def predict(policy: Policy, dataset: Any, indices: np.ndarray, batch: int = 64) -> np.ndarray:
-    """(N, 3) controls the policy's network predicts for the windows ``indices``."""
-    out = []
+def predict(policy: Policy, dataset: Any, indices: np.ndarray, batch: int = 64) -> dict[str, np.ndarray]:
+    """What the policy's network predicts for the windows ``indices``: ``controls`` (N, 3),
+    ``affordances`` (N, 13) normalised by ``names.affordance_scales()`` and ``presence`` (N, 13)
+    probabilities (all 1 for a network without presence heads)."""
+    parts: dict[str, list[np.ndarray]] = {"controls": [], "affordances": [], "presence": []}
     for start in range(0, len(indices), batch):
         items = dataset.__getitems__([int(i) for i in indices[start : start + batch]])
-        frames = frames_to_float(items["frames"])
-        out.append(policy.net(frames, items["speed"], items["command"])["controls"].float().numpy())
-    return np.concatenate(out) if out else np.zeros((0, len(CONTROLS)), np.float32)
+        out = policy.net(frames_to_float(items["frames"]), items["speed"], items["command"])
+        parts["controls"].append(out["controls"].float().numpy())
+        parts["affordances"].append(out["affordances"].float().numpy())
+        logits = out.get("presence_logits")
+        presence = torch.ones_like(out["affordances"]) if logits is None else torch.sigmoid(logits)
+        parts["presence"].append(presence.float().numpy())
+    widths = {"controls": len(CONTROLS), "affordances": len(AFFORDANCES), "presence": len(AFFORDANCES)}
+    return {
+        key: np.concatenate(chunks) if chunks else np.zeros((0, widths[key]), np.float32)
+        for key, chunks in parts.items()
+    }
 
 
 def fit_row(policy: Policy, dataset: Any, groups: Mapping[str, np.ndarray]) -> dict[str, Any]:
     """Per group: frames, the expert's and the policy's mean brake, the share braking above 0.5."""
     row: dict[str, Any] = {}
     for name, indices in groups.items():
-        predicted = predict(policy, dataset, indices)[:, BRAKE]
+        predicted = predict(policy, dataset, indices)["controls"][:, BRAKE]
         expert = dataset.labels["controls"][dataset.ends[indices], BRAKE]
         row[name] = {
             "frames": len(indices),
@@ -92,6 +115,101 @@ def fit_row(policy: Policy, dataset: Any, groups: Mapping[str, np.ndarray]) -> d
             "policy_brakes_above_half": float((predicted > 0.5).mean()) if len(indices) else None,
         }
     return row
+
+
+def probe_inputs(
+    affordances: np.ndarray, presence: np.ndarray, speed: np.ndarray, command: np.ndarray
+) -> np.ndarray:
+    """(N, 30) probe inputs: normalised affordance values times presence, presence, speed / cap and
+    the command one-hot (the affordance query of the network's control path, plus its measurements)."""
+    one_hot = np.eye(len(COMMANDS), dtype=np.float32)[command]
+    return np.concatenate(
+        [affordances * presence, presence, speed[:, None] / SPEED_CAP_MS, one_hot], axis=1
+    ).astype(np.float32)
+
+
+def labelled_inputs(labels: Mapping[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
+    """:func:`probe_inputs` from the ground-truth affordances and presence mask of frames ``rows``."""
+    values = labels["affordances"][rows] / np.asarray(affordance_scales(), np.float32)
+    mask = labels["affordance_mask"][rows].astype(np.float32)
+    return probe_inputs(values, mask, labels["speed"][rows], labels["command"][rows])
+
+
+def train_probe(data: Path, frames: int, seed: int) -> torch.nn.Module:
+    """:func:`fit_probe` on ``frames`` frames sampled from the dataset at ``data`` (labels only)."""
+    labels, starts, _ = load_labels(DemoStore(data))
+    rng = np.random.default_rng(seed)
+    rows = np.sort(rng.choice(int(starts[-1]), min(frames, int(starts[-1])), replace=False))
+    return fit_probe(labelled_inputs(labels, rows), labels["controls"][rows, BRAKE], seed=seed)
+
+
+def fit_probe(inputs: np.ndarray, brake: np.ndarray, epochs: int = 300, seed: int = 0) -> torch.nn.Module:
+    """A 64-unit MLP regressing the brake in [0, 1] on ``inputs`` (MSE, Adam, full passes)."""
+    torch.manual_seed(seed)
+    x, y = torch.from_numpy(inputs), torch.from_numpy(brake.astype(np.float32))
+    probe = torch.nn.Sequential(
+        torch.nn.Linear(x.shape[1], 64), torch.nn.ReLU(), torch.nn.Linear(64, 1), torch.nn.Sigmoid()
+    )
+    optimizer = torch.optim.Adam(probe.parameters(), lr=3e-3, weight_decay=1e-4)
+    for _ in range(epochs):
+        for batch in torch.randperm(len(x)).split(256):
+            loss = torch.nn.functional.mse_loss(probe(x[batch]).squeeze(1), y[batch])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    return probe.eval()
+
+
+def probe_variants(
+    dataset: Any, indices: np.ndarray, predicted: Mapping[str, np.ndarray]
+) -> dict[str, np.ndarray]:
+    """The probe's inputs on ``indices``: ``ground truth``, ``predicted`` and ``predicted <name>``
+    (the labels with one affordance's value and presence replaced by the policy's)."""
+    ends = dataset.ends[indices]
+    truth = labelled_inputs(dataset.labels, ends)
+    every = probe_inputs(
+        predicted["affordances"], predicted["presence"],
+        dataset.labels["speed"][ends], dataset.labels["command"][ends],
+    )  # fmt: skip
+    variants = {"ground truth": truth, "predicted": every}
+    width = len(AFFORDANCES)
+    for i, name in enumerate(AFFORDANCES):
+        one = truth.copy()
+        one[:, [i, width + i]] = every[:, [i, width + i]]
+        variants[f"predicted {name}"] = one
+    return variants
+
+
+def probe_row(
+    probe: torch.nn.Module, policy: Policy, dataset: Any, groups: Mapping[str, np.ndarray]
+) -> dict[str, dict[str, float]]:
+    """Per group: the share of frames the probe brakes above 0.5 on, per input variant, and the
+    control head's share (``control head``) for comparison."""
+    row: dict[str, dict[str, float]] = {}
+    for name, indices in groups.items():
+        predicted = predict(policy, dataset, indices)
+        row[name] = {"control head": float((predicted["controls"][:, BRAKE] > 0.5).mean())}
+        with torch.no_grad():
+            for variant, inputs in probe_variants(dataset, indices, predicted).items():
+                brake = probe(torch.from_numpy(inputs)).squeeze(1).numpy()
+                row[name][variant] = float((brake > 0.5).mean())
+    return row
+
+
+def probe_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The probe table: per input, the shares averaged over every (probe's run, other run) pair."""
+    variants = list(rows[0]["probe"]["hard_brake"])
+    lines = [
+        f"## Where the brake is lost: a probe on the affordances ({len(rows)} pairs of runs, unseen data)",
+        "",
+        "| brake from | hard brake: > 0.5 | no brake: > 0.5 |",
+        "|---|---|---|",
+    ]
+    for variant in variants:
+        hard = np.mean([r["probe"]["hard_brake"][variant] for r in rows])
+        none = np.mean([r["probe"]["no_brake"][variant] for r in rows])
+        lines.append(f"| {variant} | {hard:.2f} | {none:.3f} |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown(results: Sequence[Mapping[str, Any]], args: argparse.Namespace) -> str:
@@ -127,6 +245,8 @@ def main() -> None:
     parser.add_argument("--windows", type=int, default=512, help="frames sampled per group")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--probe", action="store_true", help="also fit and score the affordance probe")
+    parser.add_argument("--probe-frames", type=int, default=6000, help="frames each run's probe fits")
     parser.add_argument("--out", type=Path, default=RESULTS / "control_fit")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -139,21 +259,31 @@ def main() -> None:
     history = next(iter(policies.values())).history
     if any(policy.history != history for policy in policies.values()):
         parser.error("the runs' policies take different frame histories; compare runs of one recipe")
+    probes = {}
+    if args.probe:
+        probes = {run: train_probe(run / "data", args.probe_frames, args.seed) for run in args.runs}
     for data_run in args.runs:
         dataset, groups = group_windows(
             data_run / "data", history, args.from_iteration, args.windows, args.seed
         )
         for policy_run, policy in policies.items():
-            results.append({
+            result = {
                 "policy": str(policy_run), "data": str(data_run), "own": policy_run == data_run,
                 "fit": fit_row(policy, dataset, groups),
-            })  # fmt: skip
+            }  # fmt: skip
+            if probes and policy_run != data_run:
+                result["probe"] = probe_row(probes[policy_run], policy, dataset, groups)
+            results.append(result)
         del dataset
+    report = markdown(results, args)
+    probed = [r for r in results if "probe" in r]
+    if probed:
+        report += "\n" + probe_markdown(probed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     payload = {"args": {k: str(v) for k, v in vars(args).items()}, "results": results}
     args.out.with_suffix(".json").write_text(json.dumps(payload, indent=1) + "\n")
-    args.out.with_suffix(".md").write_text(markdown(results, args))
-    print(markdown(results, args))
+    args.out.with_suffix(".md").write_text(report)
+    print(report)
 
 
 if __name__ == "__main__":

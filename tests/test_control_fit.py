@@ -6,13 +6,17 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
+import torch
 from fixtures_data import synthetic_episode
 from fixtures_scripts import load_script
 from test_eval_policy import H, W, _module, save_checkpoint
 
 from mtlfd.data import store
 from mtlfd.data.windows import frame_ids
+from mtlfd.names import AFFORDANCES
 from mtlfd.paths import REPO_ROOT
 
 SCRIPT = REPO_ROOT / "benchmarks" / "control_fit.py"
@@ -49,7 +53,7 @@ def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -
     out = tmp_path / "fit"
     done = subprocess.run(
         [sys.executable, str(SCRIPT), "--runs", *map(str, runs), "--from-iteration", "3", "--windows", "4",
-         "--out", str(out)],
+         "--probe", "--probe-frames", "40", "--out", str(out)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
@@ -62,7 +66,44 @@ def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -
         assert 1 <= hard["frames"] <= 4 and hard["expert_brake"] >= 0.9
         assert 1 <= none["frames"] <= 4 and none["expert_brake"] <= 0.1
         assert 0.0 <= hard["policy_brakes_above_half"] <= 1.0
-    assert "| yes |" in out.with_suffix(".md").read_text()
+        # the probe is scored only on the other run's frames, with every input variant
+        assert ("probe" in r) == (not r["own"])
+        if "probe" in r:
+            variants = {"control head", "ground truth", "predicted"} | {f"predicted {n}" for n in AFFORDANCES}
+            assert set(r["probe"]["hard_brake"]) == variants
+            assert all(0.0 <= share <= 1.0 for share in r["probe"]["no_brake"].values())
+    report = out.with_suffix(".md").read_text()
+    assert "| yes |" in report and "| predicted lead_speed |" in report
+
+
+def test_the_probe_learns_a_brake_rule_from_its_inputs() -> None:
+    fit = load_script("benchmarks/control_fit.py")
+    rng = np.random.default_rng(0)
+    inputs = rng.uniform(size=(600, 30)).astype(np.float32)
+    brake = (inputs[:, 0] < 0.3).astype(np.float32)  # "brake when the lead is near"
+    probe = fit.fit_probe(inputs[:400], brake[:400], epochs=100)
+    with torch.no_grad():
+        held_out = probe(torch.from_numpy(inputs[400:])).squeeze(1).numpy() > 0.5
+    assert (held_out == (brake[400:] > 0.5)).mean() > 0.9
+
+
+def test_a_predicted_variant_replaces_only_its_affordance() -> None:
+    fit = load_script("benchmarks/control_fit.py")
+    frames, width = 5, len(AFFORDANCES)
+    labels = {
+        "affordances": np.full((frames, width), 25.0, np.float32),
+        "affordance_mask": np.ones((frames, width), bool),
+        "speed": np.full(frames, 10.0, np.float32),
+        "command": np.zeros(frames, np.int64),
+    }
+    dataset = SimpleNamespace(labels=labels, ends=np.arange(frames))
+    predicted = {"affordances": np.zeros((frames, width), np.float32), "presence": np.zeros((frames, width))}
+    variants = fit.probe_variants(dataset, np.arange(frames), predicted)
+    truth, lead = variants["ground truth"], variants["predicted lead_distance"]
+    changed = np.flatnonzero((truth != lead).any(axis=0))
+    assert changed.tolist() == [0, width]  # lead_distance's value and its presence
+    assert (variants["predicted"][:, : 2 * width] == 0).all()
+    assert truth[0, 2 * width] == 0.5  # speed / SPEED_CAP_MS
 
 
 def test_a_run_folder_without_a_policy_is_one_sentence(tmp_path: Path) -> None:
