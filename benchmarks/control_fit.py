@@ -180,12 +180,32 @@ def probe_variants(
     return variants
 
 
+def perception(dataset: Any, indices: np.ndarray, predicted: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """Per affordance on ``indices``: the share of frames where its object is there, the predicted
+    presence's recall there (> 0.5), and the median absolute error of the value there (raw units)."""
+    ends = dataset.ends[indices]
+    truth = dataset.labels["affordances"][ends]
+    mask = dataset.labels["affordance_mask"][ends].astype(bool)
+    values = predicted["affordances"] * np.asarray(affordance_scales(), np.float32)
+    rows = {}
+    for i, name in enumerate(AFFORDANCES):
+        there = mask[:, i]
+        rows[name] = {
+            "present": float(there.mean()) if len(there) else 0.0,
+            "presence_recall": float((predicted["presence"][there, i] > 0.5).mean()) if there.any() else None,
+            "median_abs_error": float(np.median(np.abs(values[there, i] - truth[there, i])))
+            if there.any()
+            else None,
+        }
+    return rows
+
+
 def probe_row(
     probe: torch.nn.Module, policy: Policy, dataset: Any, groups: Mapping[str, np.ndarray]
-) -> dict[str, dict[str, float]]:
-    """Per group: the share of frames the probe brakes above 0.5 on, per input variant, and the
-    control head's share (``control head``) for comparison."""
-    row: dict[str, dict[str, float]] = {}
+) -> dict[str, dict[str, Any]]:
+    """Per group: the share of frames the probe brakes above 0.5 on, per input variant, the
+    control head's share (``control head``) for comparison, and the policy's :func:`perception`."""
+    row: dict[str, dict[str, Any]] = {}
     for name, indices in groups.items():
         predicted = predict(policy, dataset, indices)
         row[name] = {"control head": float((predicted["controls"][:, BRAKE] > 0.5).mean())}
@@ -193,12 +213,13 @@ def probe_row(
             for variant, inputs in probe_variants(dataset, indices, predicted).items():
                 brake = probe(torch.from_numpy(inputs)).squeeze(1).numpy()
                 row[name][variant] = float((brake > 0.5).mean())
+        row[name]["perception"] = perception(dataset, indices, predicted)
     return row
 
 
 def probe_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     """The probe table: per input, the shares averaged over every (probe's run, other run) pair."""
-    variants = list(rows[0]["probe"]["hard_brake"])
+    variants = [v for v in rows[0]["probe"]["hard_brake"] if v != "perception"]
     lines = [
         f"## Where the brake is lost: a probe on the affordances ({len(rows)} pairs of runs, unseen data)",
         "",
@@ -209,6 +230,21 @@ def probe_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         hard = np.mean([r["probe"]["hard_brake"][variant] for r in rows])
         none = np.mean([r["probe"]["no_brake"][variant] for r in rows])
         lines.append(f"| {variant} | {hard:.2f} | {none:.3f} |")
+    lines += [
+        "",
+        "Perception on the hard-brake frames (affordances there on >= 10 % of them; medians over pairs):",
+        "",
+        "| affordance | there | predicted presence > 0.5 where there | median abs error where there |",
+        "|---|---|---|---|",
+    ]
+    for name in AFFORDANCES:
+        seen = [r["probe"]["hard_brake"]["perception"][name] for r in rows]
+        if np.median([p["present"] for p in seen]) < 0.1:
+            continue
+        recall = np.median([p["presence_recall"] for p in seen if p["presence_recall"] is not None])
+        error = np.median([p["median_abs_error"] for p in seen if p["median_abs_error"] is not None])
+        present = np.median([p["present"] for p in seen])
+        lines.append(f"| {name} | {present:.2f} | {recall:.2f} | {error:.2f} |")
     return "\n".join(lines) + "\n"
 
 

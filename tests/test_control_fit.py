@@ -70,8 +70,10 @@ def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -
         assert ("probe" in r) == (not r["own"])
         if "probe" in r:
             variants = {"control head", "ground truth", "predicted"} | {f"predicted {n}" for n in AFFORDANCES}
-            assert set(r["probe"]["hard_brake"]) == variants
-            assert all(0.0 <= share <= 1.0 for share in r["probe"]["no_brake"].values())
+            assert set(r["probe"]["hard_brake"]) == variants | {"perception"}
+            assert set(r["probe"]["hard_brake"]["perception"]) == set(AFFORDANCES)
+            shares = {k: v for k, v in r["probe"]["no_brake"].items() if k != "perception"}
+            assert all(0.0 <= share <= 1.0 for share in shares.values())
     report = out.with_suffix(".md").read_text()
     assert "| yes |" in report and "| predicted lead_speed |" in report
 
@@ -104,6 +106,8 @@ def test_a_predicted_variant_replaces_only_its_affordance() -> None:
     assert changed.tolist() == [0, width]  # lead_distance's value and its presence
     assert (variants["predicted"][:, : 2 * width] == 0).all()
     assert truth[0, 2 * width] == 0.5  # speed / SPEED_CAP_MS
+    seen = fit.perception(dataset, np.arange(frames), predicted)["lead_distance"]
+    assert seen == {"present": 1.0, "presence_recall": 0.0, "median_abs_error": 25.0}
 
 
 def test_a_run_folder_without_a_policy_is_one_sentence(tmp_path: Path) -> None:
