@@ -102,11 +102,14 @@ def predict(policy: Policy, dataset: Any, indices: np.ndarray, batch: int = 64) 
     }
 
 
-def fit_row(policy: Policy, dataset: Any, groups: Mapping[str, np.ndarray]) -> dict[str, Any]:
-    """Per group: frames, the expert's and the policy's mean brake, the share braking above 0.5."""
+def fit_row(
+    dataset: Any, groups: Mapping[str, np.ndarray], predictions: Mapping[str, Mapping[str, np.ndarray]]
+) -> dict[str, Any]:
+    """Per group: frames, the expert's and the policy's mean brake, the share braking above 0.5
+    (``predictions``: :func:`predict`'s output per group)."""
     row: dict[str, Any] = {}
     for name, indices in groups.items():
-        predicted = predict(policy, dataset, indices)["controls"][:, BRAKE]
+        predicted = predictions[name]["controls"][:, BRAKE]
         expert = dataset.labels["controls"][dataset.ends[indices], BRAKE]
         row[name] = {
             "frames": len(indices),
@@ -144,7 +147,7 @@ def train_probe(data: Path, frames: int, seed: int) -> torch.nn.Module:
 
 
 def fit_probe(inputs: np.ndarray, brake: np.ndarray, epochs: int = 300, seed: int = 0) -> torch.nn.Module:
-    """A 64-unit MLP regressing the brake in [0, 1] on ``inputs`` (MSE, Adam, full passes)."""
+    """A 64-unit MLP regressing the brake in [0, 1] on ``inputs`` (MSE, Adam, batches of 256)."""
     torch.manual_seed(seed)
     x, y = torch.from_numpy(inputs), torch.from_numpy(brake.astype(np.float32))
     probe = torch.nn.Sequential(
@@ -200,35 +203,40 @@ def perception(dataset: Any, indices: np.ndarray, predicted: Mapping[str, np.nda
     return rows
 
 
+@torch.no_grad()
 def probe_row(
-    probe: torch.nn.Module, policy: Policy, dataset: Any, groups: Mapping[str, np.ndarray]
+    probe: torch.nn.Module,
+    dataset: Any,
+    groups: Mapping[str, np.ndarray],
+    predictions: Mapping[str, Mapping[str, np.ndarray]],
 ) -> dict[str, dict[str, Any]]:
-    """Per group: the share of frames the probe brakes above 0.5 on, per input variant, the
-    control head's share (``control head``) for comparison, and the policy's :func:`perception`."""
-    row: dict[str, dict[str, Any]] = {}
+    """Per group (``predictions``: :func:`predict`'s output per group): ``brake_above_half``, the
+    share of frames the probe brakes above 0.5 on per input variant, next to the control head's
+    (``control head``); and ``perception``, the policy's :func:`perception`."""
+    row: dict[str, dict[str, Any]] = {"brake_above_half": {}, "perception": {}}
     for name, indices in groups.items():
-        predicted = predict(policy, dataset, indices)
-        row[name] = {"control head": float((predicted["controls"][:, BRAKE] > 0.5).mean())}
-        with torch.no_grad():
-            for variant, inputs in probe_variants(dataset, indices, predicted).items():
-                brake = probe(torch.from_numpy(inputs)).squeeze(1).numpy()
-                row[name][variant] = float((brake > 0.5).mean())
-        row[name]["perception"] = perception(dataset, indices, predicted)
+        predicted = predictions[name]
+        shares = {"control head": float((predicted["controls"][:, BRAKE] > 0.5).mean())}
+        for variant, inputs in probe_variants(dataset, indices, predicted).items():
+            brake = probe(torch.from_numpy(inputs)).squeeze(1).numpy()
+            shares[variant] = float((brake > 0.5).mean())
+        row["brake_above_half"][name] = shares
+        row["perception"][name] = perception(dataset, indices, predicted)
     return row
 
 
 def probe_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     """The probe table: per input, the shares averaged over every (probe's run, other run) pair."""
-    variants = [v for v in rows[0]["probe"]["hard_brake"] if v != "perception"]
+    shares = [r["probe"]["brake_above_half"] for r in rows]
     lines = [
         f"## Where the brake is lost: a probe on the affordances ({len(rows)} pairs of runs, unseen data)",
         "",
         "| brake from | hard brake: > 0.5 | no brake: > 0.5 |",
         "|---|---|---|",
     ]
-    for variant in variants:
-        hard = np.mean([r["probe"]["hard_brake"][variant] for r in rows])
-        none = np.mean([r["probe"]["no_brake"][variant] for r in rows])
+    for variant in shares[0]["hard_brake"]:
+        hard = np.mean([share["hard_brake"][variant] for share in shares])
+        none = np.mean([share["no_brake"][variant] for share in shares])
         lines.append(f"| {variant} | {hard:.2f} | {none:.3f} |")
     lines += [
         "",
@@ -238,7 +246,7 @@ def probe_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         "|---|---|---|---|",
     ]
     for name in AFFORDANCES:
-        seen = [r["probe"]["hard_brake"]["perception"][name] for r in rows]
+        seen = [r["probe"]["perception"]["hard_brake"][name] for r in rows]
         if np.median([p["present"] for p in seen]) < 0.1:
             continue
         recall = np.median([p["presence_recall"] for p in seen if p["presence_recall"] is not None])
@@ -303,12 +311,13 @@ def main() -> None:
             data_run / "data", history, args.from_iteration, args.windows, args.seed
         )
         for policy_run, policy in policies.items():
+            predictions = {name: predict(policy, dataset, indices) for name, indices in groups.items()}
             result = {
                 "policy": str(policy_run), "data": str(data_run), "own": policy_run == data_run,
-                "fit": fit_row(policy, dataset, groups),
+                "fit": fit_row(dataset, groups, predictions),
             }  # fmt: skip
             if probes and policy_run != data_run:
-                result["probe"] = probe_row(probes[policy_run], policy, dataset, groups)
+                result["probe"] = probe_row(probes[policy_run], dataset, groups, predictions)
             results.append(result)
         del dataset
     report = markdown(results, args)

@@ -70,10 +70,9 @@ def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -
         assert ("probe" in r) == (not r["own"])
         if "probe" in r:
             variants = {"control head", "ground truth", "predicted"} | {f"predicted {n}" for n in AFFORDANCES}
-            assert set(r["probe"]["hard_brake"]) == variants | {"perception"}
-            assert set(r["probe"]["hard_brake"]["perception"]) == set(AFFORDANCES)
-            shares = {k: v for k, v in r["probe"]["no_brake"].items() if k != "perception"}
-            assert all(0.0 <= share <= 1.0 for share in shares.values())
+            assert set(r["probe"]["brake_above_half"]["hard_brake"]) == variants
+            assert set(r["probe"]["perception"]["hard_brake"]) == set(AFFORDANCES)
+            assert all(0.0 <= share <= 1.0 for share in r["probe"]["brake_above_half"]["no_brake"].values())
     report = out.with_suffix(".md").read_text()
     assert "| yes |" in report and "| predicted lead_speed |" in report
 
