@@ -38,6 +38,13 @@ model:
   feature_dim: 512  # encoder output is projected to this width before fusion
   channels_last: false  # true on GPUs for faster convolutions
   compile: false  # torch.compile the network for training (trainer=gpu sets both; benchmarks/gpu_train.py)
+  # what the control head reads (docs/training.md, "The control path"): features (the paper's diagram)
+  # | predictions (only the predicted affordances, presence, primitives, speed, command) | both
+  control_input: features
+  residual_width: 32  # control_input=both: width of the narrow feature residual beside the predictions
+  residual_dropout: 0.5  # control_input=both: dropout on that residual
+  aux_detach: false  # stop-gradient where the network's own predictions enter the control path
+  teacher_forcing: 0.0  # share of training samples whose control path reads noisy labels instead
   heads:
     affordances: {type: mlp, hidden: [256], dropout: 0.0}
     presence: {type: mlp, hidden: [256], dropout: 0.0}  # is each affordance's object there (null: off)

@@ -20,7 +20,8 @@ def test_overrides_hold_the_labels_shuffled_or_zeroed() -> None:
     batch = synthetic_batch(batch=5)
     gt = aux_override(batch, "gt")
     torch.testing.assert_close(
-        gt["affordances"] * torch.tensor(names.affordance_scales()), batch["affordances"]
+        gt["affordances"] * torch.tensor(names.affordance_scales()),
+        batch["affordances"] * batch["affordance_mask"],  # 0 where nothing is there
     )
     assert torch.equal(gt["presence"], batch["affordance_mask"].float())
     assert torch.equal(gt["primitives"], batch["primitives"])
@@ -152,7 +153,7 @@ def test_closed_loop_shuffle_feeds_older_frames_labels(guided_checkpoint) -> Non
 
 
 def test_intervention_needs_a_checkpoint_and_a_known_mode() -> None:
-    from mtlfd.cli.evaluate import policy_spec, run_copy_name
+    from mtlfd.eval.evaluate import policy_spec, run_copy_name
     from mtlfd.eval.runner import PolicySpec
 
     with pytest.raises(

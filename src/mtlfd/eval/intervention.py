@@ -8,7 +8,8 @@ worse. :func:`aux_override` builds the replacement for one batch, which goes to
 what feeds the control head is. Modes (:data:`INTERVENTIONS`):
 
 * ``none``: the network's own predictions (the default path);
-* ``gt``: the labels: affordances normalised by ``names.affordance_scales()``, presence =
+* ``gt``: the labels (:func:`~mtlfd.training.teacher_forcing.ground_truth_override`): affordances
+  normalised by ``names.affordance_scales()`` (0 where absent), presence =
   ``affordance_mask``, primitives = the 0/1 labels;
 * ``shuffle``: the labels of *another* window of the batch (a random derangement of the rows), so the
   values keep their distribution but lose their link to the image;
@@ -43,7 +44,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from mtlfd import names
+from mtlfd.training.teacher_forcing import ground_truth_override
 
 INTERVENTIONS: tuple[str, ...] = ("none", "gt", "shuffle", "zero")
 #: ``shuffle`` closed loop draws labels at least this many seconds older than the current frame.
@@ -83,12 +84,7 @@ def aux_override(
     check_intervention(mode)
     if mode == "none":
         return None
-    scales = torch.tensor(names.affordance_scales(), device=batch["affordances"].device)
-    truth = {
-        "affordances": batch["affordances"].float() / scales,
-        "presence": batch["affordance_mask"].float(),
-        "primitives": batch["primitives"].float(),
-    }
+    truth = ground_truth_override(batch)
     if mode == "zero":
         return {k: torch.zeros_like(v) for k, v in truth.items()}
     if mode == "shuffle":

@@ -4,6 +4,24 @@
 heads -> fusion.auxiliary(affordance query, primitives) -> control head``. The auxiliary predictions
 are not detached: the control loss trains them too, as in the paper's joint back-propagation.
 
+What the control head reads (``model.control_input``, :data:`CONTROL_INPUTS`):
+
+* ``features`` (default; the paper's block diagram): the auxiliary-task fusion's output, i.e. the
+  observation feature re-weighted by the predictions. Uniform attention is the identity, so a model
+  can ignore its predictions at no cost (measured: ground-truth predictions changed 2 of 45
+  closed-loop outcomes).
+* ``predictions`` (in the spirit of CAL, Sauer et al. 2018): only the predicted affordances (values *
+  presence and presence), the primitive probabilities, the speed and the command. The controls can
+  then only follow what the auxiliary heads see: the paper's "guided", made structural.
+* ``both``: the predictions plus a narrow (``residual_width``), dropout-heavy (``residual_dropout``)
+  projection of the observation feature, for what the labels do not describe (e.g. the lane's
+  curvature for steering).
+
+``aux_detach`` puts a stop-gradient where the network's own predictions enter the control path, so
+the control loss does not reshape the auxiliary heads. Teacher forcing (``teacher_forcing``, used by
+:class:`~mtlfd.training.module.MTLfDModule`) feeds noisy labels instead of predictions to the control
+path through ``aux_override`` with ``override_rows``.
+
 Two optional heads:
 
 * ``presence`` (on in ``conf/train.yaml``): one logit per affordance, "is its object there"
@@ -37,6 +55,10 @@ DEFAULT_HEADS: dict[str, dict[str, Any]] = {
 }
 #: Every head a model config may name (``presence`` and ``speed`` optional).
 HEAD_NAMES: tuple[str, ...] = ("affordances", "presence", "primitives", "controls", "speed")
+#: What the control head may read (``model.control_input``; see the module docstring).
+CONTROL_INPUTS: tuple[str, ...] = ("features", "predictions", "both")
+#: Defaults of the ``both`` control input's feature residual: width and dropout.
+RESIDUAL_WIDTH, RESIDUAL_DROPOUT = 32, 0.5
 #: Keys of ``aux_override`` (see :meth:`MTLfDNet.forward`).
 OVERRIDE_KEYS: tuple[str, ...] = ("affordances", "presence", "primitives")
 #: ImageNet statistics, so a locally loaded torchvision stem sees the inputs it was trained on.
@@ -54,6 +76,9 @@ class MTLfDNet(nn.Module):
             (13 logits, from the observation feature) and ``speed`` (1 value, from the image feature).
         feature_dim: width the encoder output is projected to before fusion.
         channels_last: feed the encoder channels-last tensors (faster convolutions on GPUs).
+        control_input: one of :data:`CONTROL_INPUTS` (what the control head reads).
+        residual: the ``both`` input's feature residual (obs feature -> narrow vector), else ``None``.
+        aux_detach: stop the control loss's gradient at the network's own predictions.
     """
 
     def __init__(
@@ -63,8 +88,20 @@ class MTLfDNet(nn.Module):
         heads: Mapping[str, nn.Module],
         feature_dim: int,
         channels_last: bool = False,
+        control_input: str = "features",
+        residual: nn.Module | None = None,
+        aux_detach: bool = False,
     ) -> None:
         super().__init__()
+        if control_input not in CONTROL_INPUTS:
+            raise ValueError(
+                f"model.control_input={control_input!r} is not one of {', '.join(CONTROL_INPUTS)}"
+            )
+        if (residual is not None) != (control_input == "both"):
+            raise ValueError("a feature residual is used by control_input='both' and only by it")
+        self.control_input = control_input
+        self.residual = residual
+        self.aux_detach = aux_detach
         self.encoder = encoder
         self.project = nn.Sequential(nn.Linear(encoder.out_dim, feature_dim), nn.ReLU(inplace=True))
         self.fusion = fusion
@@ -95,6 +132,7 @@ class MTLfDNet(nn.Module):
         speed: torch.Tensor,
         command: torch.Tensor,
         aux_override: Mapping[str, torch.Tensor] | None = None,
+        override_rows: torch.Tensor | None = None,
     ) -> dict[str, Any]:
         """Runs the network on one batch.
 
@@ -142,24 +180,46 @@ class MTLfDNet(nn.Module):
             out["presence_logits"] = self.presence_head(obs)
         if self.speed_head is not None:
             out["speed"] = self.speed_head(feature).squeeze(1)
-        query, primitive_logits = self._aux_inputs(out, aux_override or {})
-        control_in, aux_attention = self.fusion.auxiliary(obs, query, primitive_logits, **extra)
+        query, primitive_logits = self._aux_inputs(out, aux_override or {}, override_rows)
+        if self.control_input == "features":
+            control_in, aux_attention = self.fusion.auxiliary(obs, query, primitive_logits, **extra)
+        else:
+            aux_attention = {}
+            one_hot = nn.functional.one_hot(command.long(), len(names.COMMANDS)).to(query.dtype)
+            parts = [query, torch.sigmoid(primitive_logits), scaled_speed.to(query.dtype), one_hot]
+            if self.residual is not None:
+                parts.append(self.residual(obs))
+            control_in = torch.cat(parts, dim=1)
         out["controls"] = self.control_head(control_in)
         out["attention"] = {**obs_attention, **aux_attention}
         return out
 
     def _aux_inputs(
-        self, out: Mapping[str, torch.Tensor], override: Mapping[str, torch.Tensor]
+        self,
+        out: Mapping[str, torch.Tensor],
+        override: Mapping[str, torch.Tensor],
+        rows: torch.Tensor | None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The affordance query and primitive logits that feed the auxiliary-task fusion."""
-        values = override.get("affordances", out["affordances"])
-        if "primitives" in override:
-            primitive_logits = torch.logit(override["primitives"].float().clamp(_EPS, 1 - _EPS))
-        else:
-            primitive_logits = out["primitive_logits"]
+        """The affordance query and primitive logits that feed the control path: the network's own
+        predictions (detached with ``aux_detach``), replaced by ``override`` in ``rows``."""
+
+        def own(key: str) -> torch.Tensor:
+            return out[key].detach() if self.aux_detach else out[key]
+
+        def pick(mine: torch.Tensor, given: torch.Tensor | None) -> torch.Tensor:
+            if given is None:
+                return mine
+            given = given.to(mine.dtype)
+            return given if rows is None else torch.where(rows.view(-1, 1), given, mine)
+
+        values = pick(own("affordances"), override.get("affordances"))
+        given_primitives = override.get("primitives")
+        if given_primitives is not None:
+            given_primitives = torch.logit(given_primitives.float().clamp(_EPS, 1 - _EPS))
+        primitive_logits = pick(own("primitive_logits"), given_primitives)
         if self.presence_head is None:
             return values, primitive_logits
-        presence = override.get("presence", torch.sigmoid(out["presence_logits"])).to(values.dtype)
+        presence = pick(torch.sigmoid(own("presence_logits")), override.get("presence"))
         return torch.cat([values * presence, presence], dim=1), primitive_logits
 
 
@@ -185,11 +245,14 @@ def check_model_config(cfg: Mapping[str, Any]) -> None:
     Raises:
         RegistryError: an unknown encoder, fusion or head name (listing the valid ones).
         ValueError: a history below 1, an encoder ``in_channels`` that is not 3 * history, a spatial
-            fusion with an encoder that has no spatial map, or a required head set to null.
+            fusion with an encoder that has no spatial map, a required head set to null, an unknown
+            ``control_input``, a residual width below 1, a dropout or teacher-forcing probability
+            outside [0, 1].
     """
     history = int(cfg["history"])
     if history < 1:
         raise ValueError(f"model history must be >= 1 frame, got {history}")
+    _check_control_path(cfg)
     encoder = _entry_class(ENCODERS.get(cfg["encoder"]["type"]))
     fusion = _entry_class(FUSIONS.get(cfg["fusion"]["type"]))
     if (
@@ -218,6 +281,18 @@ def check_model_config(cfg: Mapping[str, Any]) -> None:
         )
 
 
+def _check_control_path(cfg: Mapping[str, Any]) -> None:
+    """The control-path keys of a model config (see :func:`check_model_config`)."""
+    control_input = cfg.get("control_input", "features")
+    if control_input not in CONTROL_INPUTS:
+        raise ValueError(f"model.control_input={control_input!r} is not one of {', '.join(CONTROL_INPUTS)}")
+    if int(cfg.get("residual_width", RESIDUAL_WIDTH)) < 1:
+        raise ValueError(f"model.residual_width must be >= 1, got {cfg.get('residual_width')}")
+    for key, default in (("residual_dropout", RESIDUAL_DROPOUT), ("teacher_forcing", 0.0)):
+        if not 0.0 <= float(cfg.get(key, default)) <= 1.0:
+            raise ValueError(f"model.{key} is a probability in [0, 1], got {cfg.get(key)}")
+
+
 def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
     """Builds the network from a plain model config.
 
@@ -225,8 +300,11 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         cfg: ``history`` (frames per window), ``encoder`` and ``fusion`` (``{"type": name, ...}``),
             optional ``heads`` (``affordances``/``primitives``/``controls`` and the optional
             ``presence``/``speed`` -> ``{"type": ...}`` or null, default :data:`DEFAULT_HEADS`),
-            ``feature_dim`` (default 512), ``channels_last``. A saved config without ``presence`` /
-            ``speed`` (an older checkpoint) builds the network it was trained with.
+            ``feature_dim`` (default 512), ``channels_last``, the control path's ``control_input``
+            (default ``features``), ``residual_width`` / ``residual_dropout`` (``both`` only) and
+            ``aux_detach`` (``teacher_forcing`` is read by the LightningModule). A saved config without
+            ``presence`` / ``speed`` or the control-path keys (an older checkpoint) builds the network
+            it was trained with.
 
     Returns:
         An :class:`MTLfDNet`; its output contract is :meth:`MTLfDNet.forward`.
@@ -249,18 +327,47 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         num_primitives=len(names.PRIMITIVES),
         **fusion_extra,
     )
+    control_input = cfg.get("control_input", "features")
+    residual = None
+    if control_input == "both":
+        width = int(cfg.get("residual_width", RESIDUAL_WIDTH))
+        dropout = float(cfg.get("residual_dropout", RESIDUAL_DROPOUT))
+        residual = nn.Sequential(nn.Linear(fusion.obs_dim, width), nn.ReLU(), nn.Dropout(dropout))
     sizes = {
         "affordances": (fusion.obs_dim, n_aff),
         "presence": (fusion.obs_dim, n_aff),
         "primitives": (fusion.obs_dim, len(names.PRIMITIVES)),
-        "controls": (fusion.control_dim, len(names.CONTROLS)),
+        "controls": (
+            _control_width(control_input, fusion, "presence" in heads_cfg, residual),
+            len(names.CONTROLS),
+        ),
         "speed": (feature_dim, 1),
     }
     heads = {
         name: HEADS.build(head, in_dim=sizes[name][0], out_dim=sizes[name][1])
         for name, head in heads_cfg.items()
     }
-    return MTLfDNet(encoder, fusion, heads, feature_dim, bool(cfg.get("channels_last", False)))
+    return MTLfDNet(
+        encoder,
+        fusion,
+        heads,
+        feature_dim,
+        bool(cfg.get("channels_last", False)),
+        control_input=control_input,
+        residual=residual,
+        aux_detach=bool(cfg.get("aux_detach", False)),
+    )
+
+
+def _control_width(control_input: str, fusion: nn.Module, presence: bool, residual: nn.Module | None) -> int:
+    """The control head's input width: the fusion's ``control_dim`` for ``features``; else the
+    predictions (affordances, x2 with presence; primitives), the speed and the one-hot command, plus
+    the residual's width for ``both``."""
+    if control_input == "features":
+        return int(fusion.control_dim)
+    n_aff = len(names.AFFORDANCES) * (2 if presence else 1)
+    width = n_aff + len(names.PRIMITIVES) + 1 + len(names.COMMANDS)
+    return width + (residual[0].out_features if residual is not None else 0)
 
 
 def count_parameters(net: nn.Module) -> dict[str, int]:

@@ -18,6 +18,7 @@ from mtlfd.models import build_network
 from mtlfd.plain import to_plain
 from mtlfd.training.losses import LossWeights, build_weights, l2_parameters, mtlfd_loss
 from mtlfd.training.metrics import Figure3Metrics
+from mtlfd.training.teacher_forcing import TeacherForcing
 
 #: The optimizer when none is given: the paper's Adam (``conf/optimizer/adam.yaml``).
 DEFAULT_OPTIMIZER: dict[str, Any] = {"_target_": "torch.optim.Adam", "lr": 3e-4}
@@ -55,9 +56,20 @@ def resolve_heads(model: Mapping[str, Any], weights: LossWeights) -> dict[str, A
     prediction on and the checkpoint's saved config rebuilds the same network.
 
     Raises:
-        ValueError: ``model.heads.speed`` is set while ``aux.speed`` is 0 (the head would never train).
+        ValueError: ``model.heads.speed`` is set while ``aux.speed`` is 0 (the head would never train),
+            or the control path reads predictions (``model.control_input`` ``predictions`` / ``both``,
+            or ``model.teacher_forcing`` > 0) that no auxiliary loss trains (``aux=none``).
     """
     plain = to_plain(model)
+    reads_predictions = plain.get("control_input", "features") != "features" or plain.get(
+        "teacher_forcing", 0
+    )
+    if reads_predictions and weights.alpha == 0 and weights.beta == 0:
+        raise ValueError(
+            f"model.control_input={plain.get('control_input', 'features')} (teacher_forcing="
+            f"{plain.get('teacher_forcing', 0)}) makes the controls read the auxiliary predictions, but "
+            "the aux preset trains none of them (alpha = beta = 0); use aux=full or control_input=features"
+        )
     heads = plain.get("heads")
     has_speed = bool(heads and heads.get("speed"))
     if has_speed and weights.speed == 0:
@@ -117,13 +129,23 @@ class MTLfDModule(pl.LightningModule):
             self.net.compile()
         self._l2_params = l2_parameters(self.net, weights.l2)
         self.val_metrics = Figure3Metrics()
+        teacher_p = float(plain["model"].get("teacher_forcing", 0.0))
+        self.teacher = TeacherForcing(teacher_p) if teacher_p > 0 else None
 
     def forward(self, frames: torch.Tensor, speed: torch.Tensor, command: torch.Tensor) -> dict[str, Any]:
         """See :meth:`mtlfd.models.MTLfDNet.forward`."""
         return self.net(frames, speed, command)
 
-    def _step(self, batch: Mapping[str, torch.Tensor]) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
-        outputs = self.net(batch["frames"], batch["speed"], batch["command"])
+    def _step(
+        self, batch: Mapping[str, torch.Tensor], teacher: bool = False
+    ) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+        """Forward + eq. 3; with ``teacher`` (training) part of the control path reads noisy labels."""
+        if teacher and self.teacher is not None:
+            override, rows = self.teacher.draw(batch)
+            outputs = self.net(batch["frames"], batch["speed"], batch["command"], override, rows)
+            self.teacher.update(outputs, batch)
+        else:
+            outputs = self.net(batch["frames"], batch["speed"], batch["command"])
         return outputs, mtlfd_loss(outputs, batch, self.weights, self._l2_params)
 
     def _logs_this_step(self) -> bool:
@@ -141,7 +163,7 @@ class MTLfDModule(pl.LightningModule):
         """Eq. 3 on one batch; logs the total and each unweighted term under ``train/`` on logging steps
         (``control``, ``affordances``, ``primitives``, ``l2``, and ``presence`` / ``speed`` with those
         heads), so ``train/loss`` can be read term by term."""
-        _, terms = self._step(batch)
+        _, terms = self._step(batch, teacher=True)
         if self._logs_this_step():
             size = batch["controls"].shape[0]
             self.log("train/loss", terms["loss"], prog_bar=True, batch_size=size)
