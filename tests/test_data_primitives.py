@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from mtlfd.data.annotators import PrimitiveAnnotator, build_annotators, centred_mean
-from mtlfd.data.schema import MANOEUVRES
-from mtlfd.names import AFFORDANCES, COMMANDS, PRIMITIVES
+from mtlfd.names import AFFORDANCES, COMMANDS, MANOEUVRES, PRIMITIVES
 from mtlfd.registries import ANNOTATORS
 from mtlfd.registry import RegistryError
 

@@ -11,17 +11,18 @@ import pytest
 import torch
 from fixtures_data import real_dataset_path
 
-from mtlfd.cli.evaluate import training_data_spec
 from mtlfd.cli.export import default_out_dir, export
 from mtlfd.data.windows import load_windows
 from mtlfd.deploy.export import FORMATS, PARITY_TOL, export_checkpoint, flat_outputs
-from mtlfd.deploy.runtime import ExportedModel, ExportError
-from mtlfd.eval.policy import CheckpointError, Policy
+from mtlfd.deploy.runtime import ExportedModel, ExportedPolicy, ExportError
+from mtlfd.eval.evaluate import training_data_spec
+from mtlfd.eval.policy import CheckpointError, Policy, policy_runtime
 from mtlfd.eval.runner import PolicySpec
-from mtlfd.eval.visualize import frame_info_from_output, render_frame
 from mtlfd.models.mtlfd import DEFAULT_HEADS, check_model_config
+from mtlfd.overlay import frame_info_from_output, render_frame
 from mtlfd.plugins import load_builtins, load_plugins
 from mtlfd.registries import ENCODERS, FUSIONS
+from mtlfd.registry import RegistryError
 from mtlfd.training.module import MTLfDModule
 
 # built-ins and the in-repo plugins (the gated fusion) before conftest snapshots the registries
@@ -159,6 +160,17 @@ def test_bad_export_requests_fail_before_any_work(checkpoint: Path, tmp_path: Pa
     assert not (tmp_path / "export").exists()
     with pytest.raises(ExportError, match="does not exist; make one with mtlfd-export"):
         Policy.from_export(tmp_path / "nowhere")
+
+
+def test_eval_reaches_the_export_runtime_through_its_registry(tmp_path: Path) -> None:
+    # eval sits below deploy, so it finds the runtime that deploy registers instead of importing it
+    assert policy_runtime("export") is ExportedPolicy
+    with pytest.raises(RegistryError, match=r"unknown policy runtime 'tensorrt'; valid names: export"):
+        policy_runtime("tensorrt")
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "spec.json").write_text("{not json")
+    with pytest.raises(ExportError, match=r"export spec .*broken/spec.json is unreadable"):
+        training_data_spec(PolicySpec("export", export=str(tmp_path / "broken")))
 
 
 def test_cli_writes_next_to_the_checkpoint_by_default(checkpoint: Path) -> None:

@@ -10,8 +10,8 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import MissingConfigException
 from omegaconf import OmegaConf
 
-from mtlfd.cli.evaluate import evaluate
 from mtlfd.cli.report import report
+from mtlfd.eval.evaluate import evaluate
 from mtlfd.eval.report import ReportError
 from mtlfd.paths import config_dir
 from mtlfd.plugins import load_builtins
@@ -35,7 +35,7 @@ def test_every_suite_option_composes_and_builds(file: Path) -> None:
     assert cfg.suite.type == file.stem and file.stem in SUITES  # option file name = registry key
     suite = SUITES.build(OmegaConf.to_container(cfg.suite), sim=OmegaConf.to_container(cfg.sim))
     assert len({e.seed for e in suite.episodes}) >= 3  # a confidence interval needs >= 3 seeds
-    assert {e.town for e in suite.episodes} == {"train", "heldout"}
+    assert {"train", "heldout"} <= {e.town for e in suite.episodes}  # town_full adds a second layout
 
 
 def test_suite_picks_its_sim_config() -> None:
@@ -75,7 +75,7 @@ def test_report_needs_a_folder(tmp_path: Path) -> None:
 
 
 def test_a_partial_evaluation_does_not_replace_the_runs_whole_score(tmp_path: Path) -> None:
-    from mtlfd.cli.evaluate import covers
+    from mtlfd.eval.evaluate import covers
 
     previous = tmp_path / "closed_loop.json"
     assert covers({"episodes": [{"id": "a"}]}, previous)  # nothing to keep

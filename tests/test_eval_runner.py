@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from mtlfd.cli.evaluate import training_data_spec, with_training_camera
+from mtlfd.eval.evaluate import training_data_spec, with_training_camera
 from mtlfd.eval.policy import CheckpointError
 from mtlfd.eval.runner import PolicySpec, run_suite, write_results
 from mtlfd.eval.simlink import make_env, preflight, save_video

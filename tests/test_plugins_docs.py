@@ -245,7 +245,7 @@ def test_grey_camera_renders_in_the_env(plugin_dir: Path) -> None:
 
 
 def test_straight_only_suite_is_built_and_evaluated(plugin_dir: Path, tmp_path: Path) -> None:
-    from mtlfd.cli.evaluate import evaluate
+    from mtlfd.eval.evaluate import evaluate
     from mtlfd.plain import to_plain
 
     cfg = _compose("evaluate", ["suite=straight_only"])

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mtlfd.data.schema import STOP_REASONS
-from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M
+from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, STOP_REASONS
 from mtlfd.plugins import load_builtins
 from mtlfd.sim.affordances import affordances, stop_reason
 from mtlfd.sim.config import SimConfig

@@ -37,6 +37,14 @@ PRIMITIVES: tuple[str, ...] = (
 #: High-level route commands; the integer code is the index.
 COMMANDS: tuple[str, ...] = ("follow", "left", "right", "straight")
 
+#: Codes of the ``manoeuvre`` label: the expert's lane manoeuvre when it chose the frame's controls
+#: (keep its lane; out = leaving it for the opposite lane or passing there; back = returning).
+MANOEUVRES: tuple[str, ...] = ("keep", "out", "back")
+
+#: Codes of the ``stop_reason`` label: why the ego stands still (< 0.5 m/s). All but ``unseen`` are
+#: causes the front camera shows (``mtlfd.sim.affordances.stop_reason`` has the rules).
+STOP_REASONS: tuple[str, ...] = ("moving", "vehicle", "pedestrian", "red_light", "junction", "unseen")
+
 #: Continuous controls: steer in [-1, 1] (positive = right), throttle and brake in [0, 1].
 CONTROLS: tuple[str, ...] = ("steer", "throttle", "brake")
 #: Columns of the throttle and the brake in a control vector.

@@ -23,6 +23,9 @@ ANNOTATORS: Registry = Registry("annotator")
 AUGMENTATIONS: Registry = Registry("augmentation")
 # evaluation
 SUITES: Registry = Registry("benchmark suite")
+# artifact kind -> its runtime (``load(path, device)``, ``read_data_spec(path)``); mtlfd.deploy adds
+# ``export``, so eval drives exports without importing the layer above it
+POLICY_RUNTIMES: Registry = Registry("policy runtime")
 
 #: config group -> the registry its option files name.
 CONFIG_GROUPS: dict[str, Registry] = {
@@ -38,4 +41,5 @@ BUILTIN_MODULES: dict[str, tuple[str, ...]] = {
     "sim": ("mtlfd.sim.town", "mtlfd.sim.expert", "mtlfd.sim.human", "mtlfd.sim.sensors"),
     "data": ("mtlfd.data.annotators", "mtlfd.data.augment"),
     "eval": ("mtlfd.eval.suites",),
+    "deploy": ("mtlfd.deploy.runtime",),
 }

@@ -266,7 +266,7 @@ class DaggerRun:
     def _closed_loop(self, k: int | None, suite: Mapping[str, Any], out: Path) -> dict[str, Any]:
         """Scores iteration ``k``'s policy (``None``: the expert) on ``suite`` (``{"suite", "sim"}``)
         into ``out/closed_loop.json``, or reads it when it is there."""
-        from mtlfd.cli.evaluate import evaluate
+        from mtlfd.eval.evaluate import evaluate
 
         result = out / "closed_loop.json"
         if not result.is_file():

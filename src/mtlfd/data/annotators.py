@@ -34,8 +34,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from mtlfd.data.schema import MANOEUVRES
-from mtlfd.names import AFFORDANCES, COMMANDS, PRIMITIVES
+from mtlfd.names import AFFORDANCES, COMMANDS, MANOEUVRES, PRIMITIVES
 from mtlfd.registries import ANNOTATORS
 
 _OPPOSITE = AFFORDANCES.index("opposite_lane_fraction")

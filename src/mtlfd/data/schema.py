@@ -28,14 +28,6 @@ STEP_CHUNK: int = 1024
 AGENT_SLOTS: int = 48
 AGENT_COLUMNS: tuple[str, ...] = ("kind", "x", "y", "heading", "speed", "length")
 
-#: Codes of ``manoeuvre``: the expert's lane manoeuvre when it chose the frame's controls (keep its
-#: lane; out = leaving it for the opposite lane or passing there; back = returning).
-MANOEUVRES: tuple[str, ...] = ("keep", "out", "back")
-
-#: Codes of ``stop_reason``: why the ego stands still (< 0.5 m/s). All but ``unseen`` are causes the
-#: front camera shows (``mtlfd.sim.affordances.stop_reason`` has the rules).
-STOP_REASONS: tuple[str, ...] = ("moving", "vehicle", "pedestrian", "red_light", "junction", "unseen")
-
 
 @dataclass(frozen=True)
 class ArraySpec:
@@ -74,8 +66,8 @@ ARRAYS: dict[str, ArraySpec] = {
     "lane_offset": ArraySpec("float32", (), doc="lateral offset from the lane centre, m, + right"),
     "yaw_rate": ArraySpec("float32", (), doc="heading rate, rad/s, + right"),
     "in_junction": ArraySpec("bool", (), doc="True inside an intersection"),
-    "manoeuvre": ArraySpec("int8", (), doc="expert lane manoeuvre, index into MANOEUVRES"),
-    "stop_reason": ArraySpec("int8", (), doc="why the ego stands still, index into STOP_REASONS"),
+    "manoeuvre": ArraySpec("int8", (), doc="expert lane manoeuvre, index into names.MANOEUVRES"),
+    "stop_reason": ArraySpec("int8", (), doc="why the ego stands still, index into names.STOP_REASONS"),
     "agents": ArraySpec("float32", (AGENT_SLOTS, len(AGENT_COLUMNS)), doc="nearest agents, AGENT_COLUMNS"),
     "time": ArraySpec("float32", (), doc="simulated time since reset, s"),
 }

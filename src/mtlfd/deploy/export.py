@@ -36,6 +36,7 @@ import torch
 from torch import nn
 
 from mtlfd import names
+from mtlfd.deploy.runtime import INPUTS, ExportedModel, flat_name
 from mtlfd.eval.policy import CheckpointError, Policy
 from mtlfd.models import MTLfDNet
 
@@ -45,22 +46,8 @@ FORMATS: dict[str, str] = {"onnx": "policy.onnx", "torchscript": "policy.pt"}
 SPEC_VERSION = 1
 #: ONNX opset of the exported graphs (onnxruntime >= 1.16 runs it).
 OPSET = 18
-#: The inputs of every exported graph, in call order.
-INPUTS: tuple[str, ...] = ("frames", "speed", "command")
 #: Largest control difference the export accepts between the artifact and the checkpoint (fp32).
 PARITY_TOL = 1e-4
-
-
-def flat_name(key: str) -> str:
-    """The graph output name of a network output key: the key, or ``predicted_<key>`` where the key is
-    also an input name (the speed head's ``speed``), since a graph cannot name two values alike."""
-    return f"predicted_{key}" if key in INPUTS else key
-
-
-def network_key(name: str) -> str:
-    """The network output key of a graph output name (inverse of :func:`flat_name`)."""
-    key = name.removeprefix("predicted_")
-    return key if key in INPUTS else name
 
 
 def flat_outputs(out: Mapping[str, Any]) -> dict[str, Any]:
@@ -212,8 +199,6 @@ def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, fmt: str = "o
         RuntimeError: the artifact's controls differ from the checkpoint's by more than
             :data:`PARITY_TOL`.
     """
-    from mtlfd.deploy.runtime import ExportedModel
-
     check_format(fmt)
     checkpoint = Path(checkpoint)
     policy = Policy.from_checkpoint(checkpoint)

@@ -2,7 +2,8 @@
 
 :class:`ExportedModel` is the artifact as a function of numpy arrays (what a non-mtlfd consumer
 does, in a dozen lines); :class:`ExportedPolicy` puts it behind the :class:`mtlfd.eval.policy.Policy` API,
-so ``mtlfd-evaluate export=<folder>`` and the overlays drive it like a checkpoint.
+so ``mtlfd-evaluate export=<folder>`` and the overlays drive it like a checkpoint. This module also
+names the artifact's interface (:data:`INPUTS`, output names) that :mod:`mtlfd.deploy.export` writes.
 """
 
 from __future__ import annotations
@@ -17,6 +18,12 @@ import numpy as np
 import torch
 
 from mtlfd.eval.policy import CheckpointError, Policy
+from mtlfd.registries import POLICY_RUNTIMES
+
+#: The inputs of every exported graph, in call order.
+INPUTS: tuple[str, ...] = ("frames", "speed", "command")
+#: The spec.json keys that say what the policy was trained on (a checkpoint's ``data_spec`` keys).
+DATA_SPEC_KEYS: tuple[str, ...] = ("history", "height", "width", "camera")
 
 
 class ExportError(CheckpointError):
@@ -38,11 +45,34 @@ def spec_path(path: str | Path) -> Path:
     return spec
 
 
+def flat_name(key: str) -> str:
+    """The graph output name of a network output key: the key, or ``predicted_<key>`` where the key is
+    also an input name (the speed head's ``speed``), since a graph cannot name two values alike."""
+    return f"predicted_{key}" if key in INPUTS else key
+
+
+def network_key(name: str) -> str:
+    """The network output key of a graph output name (inverse of :func:`flat_name`)."""
+    key = name.removeprefix("predicted_")
+    return key if key in INPUTS else name
+
+
+def read_spec(path: str | Path) -> tuple[Path, dict[str, Any]]:
+    """The ``spec.json`` of an artifact (folder, spec or model file) and its parsed contents.
+
+    Raises:
+        ExportError: no spec.json there, or one that is not JSON.
+    """
+    spec_file = spec_path(path)
+    try:
+        return spec_file, json.loads(spec_file.read_text())
+    except json.JSONDecodeError as exc:
+        raise ExportError(f"export spec {spec_file} is unreadable ({exc!r})") from None
+
+
 def nest_outputs(flat: Mapping[str, Any]) -> dict[str, Any]:
     """Flat graph outputs -> the network's output dict (``attention`` nested, ``predicted_speed`` back
     to ``speed``), as :meth:`mtlfd.models.MTLfDNet.forward` returns it."""
-    from mtlfd.deploy.export import network_key
-
     nested: dict[str, Any] = {network_key(k): v for k, v in flat.items() if not k.startswith("attention.")}
     nested["attention"] = {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith("attention.")}
     return nested
@@ -62,11 +92,10 @@ class ExportedModel:
     """
 
     def __init__(self, path: str | Path, device: str = "cpu", threads: int | None = None) -> None:
-        spec_file = spec_path(path)
+        spec_file, self.spec = read_spec(path)
         try:
-            self.spec: dict[str, Any] = json.loads(spec_file.read_text())
             fmt, model_file = self.spec["format"], spec_file.parent / self.spec["model_file"]
-        except (json.JSONDecodeError, KeyError) as exc:
+        except KeyError as exc:
             raise ExportError(f"export spec {spec_file} is unreadable ({exc!r})") from None
         if not model_file.is_file():
             raise ExportError(f"export {spec_file.parent} lacks its model file {model_file.name}")
@@ -102,7 +131,7 @@ class ExportedModel:
     @property
     def data_spec(self) -> dict[str, Any]:
         """``history``, ``height``, ``width``, ``camera``: the same keys as a checkpoint's ``data_spec``."""
-        return {k: self.spec[k] for k in ("history", "height", "width", "camera")}
+        return {k: self.spec[k] for k in DATA_SPEC_KEYS}
 
     def check_inputs(self, frames: np.ndarray) -> None:
         """Checks one window batch against the exported layout.
@@ -144,12 +173,35 @@ class ExportedModel:
         return dict(zip(self.outputs, values, strict=True))
 
 
+@POLICY_RUNTIMES.register("export")
 class ExportedPolicy(Policy):
     """:class:`~mtlfd.eval.policy.Policy` on an :class:`ExportedModel` (built by ``Policy.from_export``).
 
     It keeps the same rolling window (uint8 frames, the first repeated at an episode start) and
-    returns the same output dict in ``last_output`` (numpy arrays instead of tensors).
+    returns the same output dict in ``last_output`` (numpy arrays instead of tensors). The class is
+    eval's ``export`` policy runtime (``POLICY_RUNTIMES``): eval finds it there instead of importing
+    deploy, the layer above it.
     """
+
+    @classmethod
+    def load(cls, path: str | Path, device: str = "cpu") -> ExportedPolicy:
+        """The policy of the artifact at ``path`` (folder, spec.json or model file) on ``device``.
+
+        Raises:
+            ExportError: a missing or unreadable artifact.
+        """
+        return cls(ExportedModel(path, device=device))
+
+    @staticmethod
+    def read_data_spec(path: str | Path) -> dict[str, Any]:
+        """What the artifact was trained on (``history``, ``height``, ``width``, ``camera``, as a
+        checkpoint's ``data_spec``), read from its spec.json without loading the model.
+
+        Raises:
+            ExportError: a missing or unreadable spec.json.
+        """
+        spec = read_spec(path)[1]
+        return {k: spec[k] for k in DATA_SPEC_KEYS if k in spec}
 
     def __init__(self, model: ExportedModel) -> None:
         self.model = model

@@ -10,7 +10,8 @@ first frame repeated until the buffer is full, since training windows never star
 episode) and feeds the network exactly what a training batch holds after transfer: frames
 (1, T, 3, H, W) float in [0, 1], speed (1,) m/s, command (1,) int64. The network does its own
 normalisation, so there is nothing else to copy from training. ``Policy.from_export`` drives an
-exported artifact (ONNX / TorchScript, :mod:`mtlfd.deploy`) through the same calls.
+exported artifact (ONNX / TorchScript) through the same calls, with the runtime that
+:mod:`mtlfd.deploy` registers (eval sits below deploy and never imports it).
 """
 
 from __future__ import annotations
@@ -80,6 +81,24 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     if not isinstance(hparams, Mapping) or "model" not in hparams or "state_dict" not in ckpt:
         raise CheckpointError(f"checkpoint {path} has no 'state_dict' and 'hyper_parameters.model'")
     return ckpt
+
+
+def policy_runtime(kind: str) -> Any:
+    """The runtime registered in ``POLICY_RUNTIMES`` for policy artifacts of ``kind`` (``export``).
+
+    A runtime has ``load(path, device) -> Policy`` and ``read_data_spec(path) -> dict``. The export
+    runtime lives in :mod:`mtlfd.deploy`, a layer above eval, so eval never imports it: deploy
+    registers it, and its built-in module is imported here on first use (as ``load_builtins`` does
+    for every registry), which also covers fresh worker processes.
+
+    Raises:
+        RegistryError: an unknown kind, naming the registered ones.
+    """
+    from mtlfd.plugins import load_builtins
+    from mtlfd.registries import POLICY_RUNTIMES
+
+    load_builtins("deploy")
+    return POLICY_RUNTIMES.get(kind)
 
 
 class Policy:
@@ -154,7 +173,8 @@ class Policy:
     def from_export(cls, path: str | Path, device: str = "cpu") -> Policy:
         """A policy driven by an exported artifact (``mtlfd-export``), with the same API as a checkpoint's.
 
-        ONNX artifacts run on onnxruntime, TorchScript ones on ``torch.jit``; both in fp32.
+        ONNX artifacts run on onnxruntime, TorchScript ones on ``torch.jit``; both in fp32. The
+        runtime is the one registered as ``export`` (:func:`policy_runtime`).
 
         Args:
             path: the artifact folder, its ``spec.json``, or its model file.
@@ -163,9 +183,7 @@ class Policy:
         Raises:
             ExportError: a missing or unreadable artifact.
         """
-        from mtlfd.deploy.runtime import ExportedModel, ExportedPolicy
-
-        return ExportedPolicy(ExportedModel(path, device=device))
+        return policy_runtime("export").load(path, device=device)
 
     def check_frame_shape(self, shape: tuple[int, ...]) -> None:
         """Checks that the env camera's (H, W, 3) frames are the size the network was trained on.

@@ -128,7 +128,7 @@ def run_episode(policy: Any, spec: EpisodeSpec, env: Any, video: bool = False) -
         policy: an object with ``reset(env)`` and ``act(obs) -> (3,)`` controls.
         spec: the episode.
         env: a gymnasium env built from ``spec.sim`` (see :func:`mtlfd.eval.simlink.make_env`).
-        video: render an overlay frame per step (see :mod:`mtlfd.eval.visualize`).
+        video: render an overlay frame per step (see :mod:`mtlfd.overlay`).
     """
     import torch
 

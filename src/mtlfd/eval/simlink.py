@@ -141,7 +141,7 @@ class Overlay:
 
     def frame(self, obs: Mapping[str, Any], info: Mapping[str, Any], action: np.ndarray) -> np.ndarray:
         """The overlay of the observation the policy just acted on."""
-        from mtlfd.eval.visualize import FrameInfo, frame_info_from_output, render_frame
+        from mtlfd.overlay import FrameInfo, frame_info_from_output, render_frame
 
         truth = {
             "true_affordances": np.asarray(info["affordances"]),
@@ -178,7 +178,7 @@ def preflight(policy_spec: Any, suite: Any) -> None:
 
 def save_video(result: Any, folder: Path, suffix: str = ".gif") -> list[Path]:
     """Writes an episode's overlay frames to ``<folder>/<episode id>.gif``; returns the paths written."""
-    from mtlfd.eval.visualize import write_clip
+    from mtlfd.overlay import write_clip
 
     if not result.frames:
         return []

@@ -29,8 +29,7 @@ import math
 
 import numpy as np
 
-from mtlfd.data.schema import STOP_REASONS
-from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, SPEED_CAP_MS
+from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, SPEED_CAP_MS, STOP_REASONS
 from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M
 from mtlfd.sim.state import GREEN
 from mtlfd.sim.town import LEFT, RIGHT

@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from mtlfd.data.schema import MANOEUVRES
+from mtlfd.names import MANOEUVRES
 from mtlfd.registries import EXPERTS
 from mtlfd.sim.dynamics import A_MAX, B_MAX, LENGTH_M, STEER_MAX, WIDTH_M
 from mtlfd.sim.traffic import FAR_M
@@ -113,7 +113,7 @@ class RuleBasedExpert:
 
     @property
     def manoeuvre(self) -> int:
-        """The lane manoeuvre behind the last controls (index into ``schema.MANOEUVRES``), for labels."""
+        """The lane manoeuvre behind the last controls (index into ``names.MANOEUVRES``), for labels."""
         return self.state
 
     def __call__(self, world: World) -> np.ndarray:

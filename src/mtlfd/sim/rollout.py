@@ -41,9 +41,9 @@ class StepRecord:
         lane_offset: metres from the own lane's centre, + right.
         yaw_rate: rad/s, + right.
         in_junction: True on a junction connector.
-        manoeuvre: the expert's lane manoeuvre behind ``controls`` (index into ``schema.MANOEUVRES``;
+        manoeuvre: the expert's lane manoeuvre behind ``controls`` (index into ``names.MANOEUVRES``;
             0 = keep lane for drivers without one, e.g. the human).
-        stop_reason: why the ego stands still (index into ``schema.STOP_REASONS``, 0 = moving).
+        stop_reason: why the ego stands still (index into ``names.STOP_REASONS``, 0 = moving).
         agents: (48, 6) float32 nearest agents, rows [kind, x, y, heading, speed, length] with kind 0 none /
             1 vehicle / 2 pedestrian.
         time: seconds since the episode start.

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from lightning.pytorch.loggers import WandbLogger
 
-from mtlfd.eval.visualize import frame_info_from_output, render_frame, write_clip
+from mtlfd.overlay import frame_info_from_output, render_frame, write_clip
 from mtlfd.training.loggers import ResumableCSVLogger
 
 log = logging.getLogger(__name__)

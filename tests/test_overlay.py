@@ -8,14 +8,14 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from mtlfd.eval.visualize import (
+from mtlfd.names import AFFORDANCES, PRIMITIVES
+from mtlfd.overlay import (
     FrameInfo,
     attention_overlay,
     frame_info_from_output,
     render_frame,
     write_clip,
 )
-from mtlfd.names import AFFORDANCES, PRIMITIVES
 
 
 def _info(steer: float = 0.0, attention: dict[str, np.ndarray] | None = None) -> FrameInfo:

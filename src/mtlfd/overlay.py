@@ -11,7 +11,9 @@ uniform or more). That is the paper's transparency claim made visible: you can w
 image the command looks at a junction.
 
 Used by ``mtlfd-evaluate ... video=true`` (closed-loop rollouts) and by the training callback
-:class:`mtlfd.training.callbacks.AttentionClipCallback` (a clip of the validation sequence).
+:class:`mtlfd.training.callbacks.AttentionClipCallback` (a clip of the validation sequence). It needs
+only :mod:`mtlfd.names`, numpy and OpenCV, so it sits in the shared base below both (training may not
+import eval); a network output is read as a plain dict of arrays or tensors.
 """
 
 from __future__ import annotations
