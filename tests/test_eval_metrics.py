@@ -15,6 +15,7 @@ from mtlfd.eval.metrics import (
     bootstrap_interval,
     format_interval,
     mean_ci95,
+    min_detectable_difference,
     paired_difference,
     t_quantile_975,
     wilson_interval,
@@ -57,6 +58,15 @@ def test_goal_after_a_collision_is_not_success() -> None:
     scores = _drive(steps)
     assert scores["success"] == 0.0
     assert scores["driving_score"] == pytest.approx(PENALTIES["collision_static"])
+
+
+def test_a_red_light_is_reported_not_failed() -> None:
+    # NoCrash: a collision fails the episode, a red light run is counted (and penalised) only
+    steps = [StepFacts(dt=1.0, speed=5.0, distance=5.0, red_light=True, route_completion=0.5)]
+    steps.append(StepFacts(dt=1.0, speed=5.0, distance=5.0, route_completion=1.0, goal_reached=True))
+    scores = _drive(steps)
+    assert scores["success"] == 1.0 and scores["red_light"] == 1.0
+    assert scores["driving_score"] == pytest.approx(PENALTIES["red_light"])
 
 
 def test_lane_time_is_time_weighted_and_entries_are_rising_edges() -> None:
@@ -117,6 +127,7 @@ def test_aggregate_averages_within_seed_then_over_seeds() -> None:
     # the interval shown for a rate is Wilson's over the 4 episodes (3 successes), inside [0, 1]
     assert (straight["success"]["low"], straight["success"]["high"]) == pytest.approx(wilson_interval(3, 4))
     assert 0.0 <= straight["route_completion"]["low"] <= straight["route_completion"]["high"] <= 1.0
+    assert straight["detectable_difference"] == pytest.approx(min_detectable_difference(0.75, 4))
     overall = table[-1]
     assert overall["task"] == "all" and overall["n_episodes"] == 7
     assert overall["success"]["mean"] == pytest.approx(np.mean([1 / 3, 0.5, 0.5]))
@@ -163,3 +174,26 @@ def test_paired_difference_on_known_values() -> None:
     assert (d["n"], d["negative"], d["positive"]) == (3, 3, 0)
     with pytest.raises(ValueError, match="equal lengths"):
         paired_difference([1.0], [1.0, 2.0])
+
+
+def _fleiss_n(p1: float, p2: float) -> float:
+    """Episodes per policy a two-sided 5% two-proportion test needs for 80% power (Fleiss eq. 4.14)."""
+    z_a, z_b, pbar = 1.959964, 0.841621, (p1 + p2) / 2
+    spread = z_a * math.sqrt(2 * pbar * (1 - pbar)) + z_b * math.sqrt(p1 * (1 - p1) + p2 * (1 - p2))
+    return (spread / (p1 - p2)) ** 2
+
+
+@pytest.mark.parametrize(("rate", "n"), [(0.5, 170), (0.9, 100), (1.0, 30), (0.2, 60)])
+def test_min_detectable_difference_inverts_the_sample_size_formula(rate: float, n: int) -> None:
+    d = min_detectable_difference(rate, n)
+    p1 = max(rate, 1 - rate)
+    assert _fleiss_n(p1, p1 - d) == pytest.approx(n, rel=1e-6)
+    assert min_detectable_difference(1 - rate, n) == pytest.approx(d)  # symmetric in success / failure
+
+
+def test_min_detectable_difference_edges() -> None:
+    assert min_detectable_difference(0.5, 170) == pytest.approx(0.150, abs=1e-3)
+    assert min_detectable_difference(0.5, 680) == pytest.approx(0.075, abs=2e-3)  # 4 x the episodes: half
+    assert min_detectable_difference(0.5, 3) == math.inf  # no difference is detectable in 3 episodes
+    assert min_detectable_difference(1.0, 3) == pytest.approx(0.926, abs=1e-3)
+    assert math.isnan(min_detectable_difference(0.5, 0))

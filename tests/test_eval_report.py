@@ -241,10 +241,12 @@ def test_interventions_table_is_paired_by_seed(tmp_path: Path) -> None:
     assert "## Interventions" in table and "| default | gt | 3 | 0.1100 | -0.02000" in table
 
 
-def _closed_loop(success: float) -> str:
-    """A ``closed_loop.json`` whose overall row has ``success`` (the other scores alike)."""
+def _closed_loop(success: float, version: int | None = None) -> str:
+    """A ``closed_loop.json`` whose overall row has ``success`` (the other scores alike), scored on
+    benchmark ``version`` (None: written before results carried one)."""
     scores = {key: {"mean": success} for key in ("success", "route_completion", "driving_score")}
-    return json.dumps({"aggregate": [{**scores, "infractions_per_km": {"mean": 0.0}}], "episodes": []})
+    results = {"aggregate": [{**scores, "infractions_per_km": {"mean": 0.0}}], "episodes": []}
+    return json.dumps(results if version is None else {"benchmark_version": version, **results})
 
 
 def test_closed_loop_interventions_are_paired_by_seed(tmp_path: Path) -> None:
@@ -265,3 +267,22 @@ def test_closed_loop_interventions_are_paired_by_seed(tmp_path: Path) -> None:
     assert rows["shuffle"]["closed"]["n"] == 2 and rows["shuffle"]["closed"]["mean"] == pytest.approx(-0.35)
     table = write_report(root, tmp_path / "report")["markdown"].read_text()
     assert "| default | gt | 3 | – | – | – | 0.600 | +0.200 [+0.200, +0.200] | 0 / 3 |" in table
+
+
+def test_closed_loop_results_of_different_benchmark_versions_are_refused(tmp_path: Path) -> None:
+    root = tmp_path / "grid"
+    for seed in range(2):
+        job = root / str(seed)
+        _write_curves(job, {"fusion": "attention", "seed": seed}, {"val/control_mse": [0.1]})
+        (job / "closed_loop.json").write_text(_closed_loop(0.5, version=2))
+    out = write_report(root, tmp_path / "report")
+    assert "Closed-loop scores: benchmark v2" in out["markdown"].read_text()
+    assert json.loads(out["json"].read_text())["benchmark_version"] == 2
+    (root / "1" / "closed_loop_gt.json").write_text(_closed_loop(0.7))  # no version field: v1
+    with pytest.raises(ReportError) as error:
+        write_report(root, tmp_path / "report2")
+    old = root / "1" / "closed_loop_gt.json"
+    assert str(error.value).startswith(
+        f"cannot compare closed-loop results of different benchmark versions (v1: {old}; v2: "
+    )
+    assert not (tmp_path / "report2").exists()  # refused before writing anything

@@ -70,8 +70,19 @@ def test_expert_drives_straight_routes_to_the_goal(tmp_path: Path) -> None:
     overall = results["aggregate"][-1]
     assert overall["n_seeds"] == 3 and overall["success"]["mean"] == 1.0
     js, md = write_results(results, tmp_path)
-    assert json.loads(js.read_text())["aggregate"][-1]["driving_score"]["mean"] == pytest.approx(1.0)
-    assert "| straight | empty | train | 3 | 3 | 1.000 [0.439, 1.000] |" in md.read_text()  # Wilson, 3/3
+    written = json.loads(js.read_text())
+    assert written["aggregate"][-1]["driving_score"]["mean"] == pytest.approx(1.0)
+    assert written["benchmark_version"] == 2
+    assert written["traffic"] == [
+        {"town": "train", "traffic": "empty", "road_km": 3.159, "n_vehicles": 0, "n_pedestrians": 0,
+         "vehicle_capacity": 216}
+    ]  # fmt: skip
+    text = md.read_text()
+    assert text.startswith("# Closed loop: expert on suite `t` (benchmark v2)")
+    # Wilson, 3/3; 3 episodes detect a success difference of 0.93 from a rate of 1
+    assert "| straight | empty | train | 3 | 3 | 0.93 | 1.000 [0.439, 1.000] |" in text
+    assert "## Traffic per town" in text and "| train | empty | 3.16 | 0 | 0 | 0.0 | 0.0 | 216 |" in text
+    assert all(r["timeout_s"] == pytest.approx(20.0 + r["route_m"] / (5 / 3.6)) for r in rows)  # NoCrash
 
 
 def test_same_suite_checkpoint_and_seed_give_same_scores(small_camera_ckpt: Path) -> None:

@@ -24,6 +24,16 @@ def test_default_town_is_about_three_km_with_t_and_four_way_junctions(town):
     assert all(j.signalled == (len(j.arms) == 4) for j in town.junctions)
 
 
+def test_road_length_and_vehicle_capacity_scale_with_the_town(town):
+    # the default 5x4 grid of 140 m blocks: 3.16 km of two-way road, room for 216 NPCs at spawn
+    assert town.road_length_km == pytest.approx(town.road_length_m / 1000.0) == pytest.approx(3.159, abs=1e-3)
+    assert town.vehicle_capacity == 216
+    tiny = build_grid_town(seed=0, nx=3, ny=2, block_length=80.0)
+    assert tiny.road_length_km == pytest.approx(0.399, abs=1e-3) and tiny.vehicle_capacity == 21
+    two_lane = build_grid_town(seed=0, lanes=2)  # the same road carries twice the lanes
+    assert two_lane.road_length_km < town.road_length_km and two_lane.vehicle_capacity > town.vehicle_capacity
+
+
 def test_every_lane_has_a_successor_and_every_road_lane_an_opposite(town):
     assert all(town.successors[lane] for lane in range(town.n_lanes))
     roads = town.road_lane_ids

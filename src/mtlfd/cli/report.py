@@ -5,7 +5,8 @@
     mtlfd-report multirun=... out_dir=docs/figures wandb=true
 
 Closed-loop scores join the table for every job that ``mtlfd-evaluate checkpoint=<job>/checkpoints/...``
-has scored.
+has scored; the report states their benchmark version, and a folder whose closed-loop results were
+scored on different versions is refused with one sentence (exit code 2).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ def report(cfg: DictConfig | dict[str, Any]) -> dict[str, Any]:
     """Writes the report of ``cfg.multirun`` into ``cfg.out_dir`` (default ``<multirun>/report``).
 
     Raises:
-        ReportError: no ``multirun`` given, or a folder that is missing or holds no finished job.
+        ReportError: no ``multirun`` given, a folder that is missing or holds no finished job, or
+            closed-loop results of different benchmark versions.
     """
     from mtlfd.eval.report import ReportError, write_report
 

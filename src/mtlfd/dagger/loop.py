@@ -372,6 +372,7 @@ def closed_scores(results: Mapping[str, Any] | None) -> dict[str, Any]:
     n = len(episodes)
     wins = sum(int(bool(e["success"])) for e in episodes)
     return {
+        "benchmark_version": results.get("benchmark_version", 1),
         "success": wins / n if n else math.nan,
         "successes": wins,
         "episodes": n,

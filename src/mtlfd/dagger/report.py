@@ -1,4 +1,8 @@
-"""The per-iteration table and plot of a DAgger run: ``iterations.csv`` / ``.md`` / ``.png``."""
+"""The per-iteration table and plot of a DAgger run: ``iterations.csv`` / ``.md`` / ``.png``.
+
+The table puts every iteration's closed-loop success next to the expert's, so all of them must be
+scored on one benchmark version (a run resumed across a version change is refused, not mixed).
+"""
 
 from __future__ import annotations
 
@@ -9,12 +13,14 @@ from pathlib import Path
 from typing import Any
 
 from mtlfd.eval.metrics import wilson_interval
+from mtlfd.eval.suites import require_one_version, results_version
 
 #: Columns of ``iterations.csv``, in order.
 COLUMNS: tuple[str, ...] = (
     "iteration", "beta", "episodes_added", "frames_added", "frames_total", "policy_fraction", "takeovers",
     "steps", "val_control_mse", "selection_successes", "selection_episodes", "successes", "episodes",
     "success", "success_lo", "success_hi", "route_completion", "driving_score", "shipped",
+    "benchmark_version",
 )  # fmt: skip
 
 
@@ -31,10 +37,31 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+def benchmark_version(
+    rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None = None
+) -> int | None:
+    """The one benchmark version of the scored iterations (``benchmark_version`` of a row that has
+    episodes; a row without the field was scored on version 1) and the expert's result; None when
+    nothing is scored.
+
+    Raises:
+        ValueError: when they were scored on different versions.
+    """
+    versions = {f"iteration {r['iteration']}": results_version(r) for r in rows if r.get("episodes")}
+    if expert is not None:
+        versions["the expert"] = results_version(expert)
+    return require_one_version(versions) if versions else None
+
+
 def markdown(rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None = None) -> str:
-    """The table as markdown, success with its Wilson 95% interval, then the shipped iteration and the
-    expert's line. The shipped iteration's number is bold; ``selection`` is its pooled score on the
-    selection suites (``dagger.select``)."""
+    """The table as markdown, success with its Wilson 95% interval, then the shipped iteration, the
+    expert's line and the benchmark version. The shipped iteration's number is bold; ``selection`` is
+    its pooled score on the selection suites (``dagger.select``).
+
+    Raises:
+        ValueError: for scores of different benchmark versions (:func:`benchmark_version`).
+    """
+    version = benchmark_version(rows, expert)
     head = ["iter", "beta", "episodes +", "frames +", "frames", "policy share", "takeovers", "steps",
             "val control MSE", "selection", "success", "route completion", "driving score"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -61,6 +88,8 @@ def markdown(rows: Sequence[Mapping[str, Any]], expert: Mapping[str, Any] | None
     if expert is not None:
         wins, n = expert_counts(expert)
         text += f"\nThe expert on the same episodes: {wins}/{n} successes.\n"
+    if version is not None:
+        text += f"\nClosed-loop scores: benchmark v{version}.\n"
     return text
 
 
@@ -120,7 +149,12 @@ def _ratio(successes: Any, episodes: Any) -> float:
 def write_table(
     rows: Sequence[Mapping[str, Any]], run: str | Path, expert: Mapping[str, Any] | None = None
 ) -> dict[str, Path]:
-    """Writes ``iterations.csv``, ``iterations.md`` and ``iterations.png`` into the run folder."""
+    """Writes ``iterations.csv``, ``iterations.md`` and ``iterations.png`` into the run folder.
+
+    Raises:
+        ValueError: (before writing anything) for scores of different benchmark versions.
+    """
+    benchmark_version(rows, expert)
     run = Path(run)
     paths = {"csv": run / "iterations.csv", "markdown": run / "iterations.md", "plot": run / "iterations.png"}
     with open(paths["csv"], "w", newline="") as f:

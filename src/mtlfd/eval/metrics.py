@@ -2,7 +2,10 @@
 
 The scores follow the CARLA benchmarks driving papers report:
 
-* **success** (NoCrash rule): the final goal was reached and nothing was hit on the way.
+* **success** (NoCrash's rule): the final goal was reached within the time limit and nothing was hit
+  on the way. A collision of any kind fails the episode (the env also ends it there); a red light run
+  is counted and penalised in the driving score but does not fail it. The time limit is the suite's
+  (:func:`mtlfd.eval.suites.timeout_s`).
 * **route completion** in [0, 1]: the fraction of the planned route driven (from the env).
 * **collisions** with vehicles / pedestrians / static objects (counts).
 * **time in the opposite lane / on the sidewalk**: the true ``opposite_lane_fraction`` and
@@ -15,6 +18,9 @@ The scores follow the CARLA benchmarks driving papers report:
   for the leaderboard's "outside route lanes" rule). Opposite-lane driving is reported but not
   penalised: the demonstrator overtakes through the opposite lane on purpose.
 * **average speed** in m/s over the episode.
+
+Each aggregated cell also says how small a success difference its episode count can detect
+(:func:`min_detectable_difference`).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from statistics import NormalDist
 
 import numpy as np
 
@@ -220,6 +227,53 @@ def wilson_interval(successes: float, n: int) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+#: Test settings of :func:`min_detectable_difference`: two-sided 5% level, 80% power.
+DETECT_ALPHA: float = 0.05
+DETECT_POWER: float = 0.80
+
+
+def min_detectable_difference(
+    rate: float, n: int, alpha: float = DETECT_ALPHA, power: float = DETECT_POWER
+) -> float:
+    """The smallest success-rate difference between two policies, each driven ``n`` episodes of a
+    cell, that a two-sided two-proportion z-test at level ``alpha`` detects with ``power``, around
+    the observed ``rate``.
+
+    The test: H0 ``p1 = p2`` against ``p1 - p2 = d``, equal ``n`` per policy, normal approximation
+    without continuity correction (Fleiss, Levin & Paik, *Statistical Methods for Rates and
+    Proportions*, 3rd ed., eq. 4.14)::
+
+        n = (z_{1-alpha/2} * sqrt(2 * pbar * (1 - pbar)) + z_power * sqrt(p1 * q1 + p2 * q2))**2 / d**2
+
+    with ``p1 = max(rate, 1 - rate)``, ``p2 = p1 - d`` (the direction a rate near 0 or 1 can move;
+    by symmetry the same for ``1 - rate``) and ``pbar = (p1 + p2) / 2``, solved for ``d`` by
+    bisection. At 0.05 / 0.80 a cell of 170 episodes detects 0.15 at a rate of 0.5 and 0.11 at 0.9;
+    the 3 to 6 episodes of a small suite's cell detect 0.7 or more at a rate of 1, and nothing at 0.5.
+
+    Returns:
+        ``d`` in (0, 1]; ``inf`` when no difference up to ``p1`` is detectable, NaN for ``n == 0``.
+    """
+    if n <= 0:
+        return float("nan")
+    z_alpha, z_power = NormalDist().inv_cdf(1 - alpha / 2), NormalDist().inv_cdf(power)
+    p1 = max(float(rate), 1.0 - float(rate))
+
+    def detected(d: float) -> bool:
+        p2, pbar = p1 - d, p1 - d / 2
+        spread = z_alpha * math.sqrt(2 * pbar * (1 - pbar)) + z_power * math.sqrt(
+            p1 * (1 - p1) + p2 * (1 - p2)
+        )
+        return math.sqrt(n) * d >= spread
+
+    if not detected(p1):
+        return math.inf
+    low, high = 0.0, p1
+    for _ in range(50):
+        mid = (low + high) / 2
+        low, high = (low, mid) if detected(mid) else (mid, high)
+    return high
+
+
 def bootstrap_interval(values: Sequence[float], resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
     """95% percentile-bootstrap interval of the mean of ``values`` (resampled with replacement).
 
@@ -279,8 +333,9 @@ def aggregate(
     a few seeds gives nonsense such as 0.667 ± 1.434 or a collision rate of 0.2 [-0.355, 0.755].
 
     Returns:
-        One row per group (plus a final ``"all"`` row): the group keys, ``n_seeds``, ``n_episodes`` and
-        ``{metric: {"mean": m, "ci95": h, "low": l, "high": u}}`` for every score.
+        One row per group (plus a final ``"all"`` row): the group keys, ``n_seeds``, ``n_episodes``,
+        ``detectable_difference`` (:func:`min_detectable_difference` at the group's success rate and
+        episode count) and ``{metric: {"mean": m, "ci95": h, "low": l, "high": u}}`` for every score.
     """
     rows = list(episodes)
     if not rows:
@@ -302,6 +357,8 @@ def _seed_stats(rows: Sequence[Mapping[str, object]]) -> dict[str, object]:
     for row in rows:
         by_seed.setdefault(row["seed"], []).append(row)
     stats: dict[str, object] = {"n_seeds": len(by_seed), "n_episodes": len(rows)}
+    rate = float(np.mean([float(r["success"]) for r in rows]))
+    stats["detectable_difference"] = min_detectable_difference(rate, len(rows))
     for key in SCORE_KEYS:
         per_seed = [float(np.mean([float(r[key]) for r in members])) for members in by_seed.values()]
         mean, half = mean_ci95(per_seed)
@@ -337,6 +394,7 @@ __all__ = [
     "episode_row",
     "format_interval",
     "mean_ci95",
+    "min_detectable_difference",
     "paired_difference",
     "t_quantile_975",
     "wilson_interval",

@@ -6,7 +6,8 @@ overrides differ only in ``seed`` are one *variant*; each variant becomes one li
 over seeds) with a band from the lowest to the highest seed, as in the paper's Figure 3 (validation
 control MSE vs step, primitive accuracy vs step; the primitive figure adds mean per-label accuracy and
 macro-F1, with the label prior's chance level as a dashed line). Closed-loop scores are added per
-variant when a job folder holds a ``closed_loop.json`` written by ``mtlfd-evaluate``.
+variant when a job folder holds a ``closed_loop.json`` written by ``mtlfd-evaluate``; the report names
+their benchmark version and refuses a folder whose closed-loop results were scored on different ones.
 
 The paper's claims are tested as numbers:
 
@@ -42,6 +43,7 @@ from mtlfd.eval.metrics import (
     mean_ci95,
     paired_difference,
 )
+from mtlfd.eval.suites import require_one_version, results_version
 from mtlfd.names import CONTROLS, PRIMITIVES
 
 _PER_CONTROL = "|".join(CONTROLS)
@@ -123,6 +125,7 @@ class Job:
     interventions: dict[str, float] = field(default_factory=dict)  # mode -> val control MSE
     closed_interventions: dict[str, float] = field(default_factory=dict)  # mode -> closed-loop success
     parameters: int | None = None  # trainable parameters of the job's network (its saved config)
+    benchmark_version: int | None = None  # of the closed-loop scores (one for the whole report)
 
 
 def parameter_count(job_dir: Path) -> int | None:
@@ -256,13 +259,15 @@ def load_jobs(root: str | Path, columns: Mapping[str, str | None] | None = None)
     """Reads every job of a multirun folder.
 
     Raises:
-        ReportError: when the folder is missing, holds no job, or no job has a metrics file with
-            the Figure 3 metrics.
+        ReportError: when the folder is missing, holds no job, no job has a metrics file with the
+            Figure 3 metrics, or its closed-loop results were scored on different benchmark versions
+            (they would be compared: paired by seed, interventions against their baseline).
     """
     root = Path(root)
     if not root.is_dir():
         raise ReportError(f"multirun folder {root} does not exist; pass the folder `train.py -m` wrote")
     jobs = []
+    versions: dict[str, int] = {}  # closed-loop file -> the benchmark version it was scored on
     found = {d: sorted(d.rglob("metrics.csv")) for d in _job_dirs(root)}
     overrides = {d: read_overrides(d) for d, csvs in found.items() if csvs}
     keep = _variant_filter(root, overrides)
@@ -274,19 +279,27 @@ def load_jobs(root: str | Path, columns: Mapping[str, str | None] | None = None)
         closed = job_dir / CLOSED_LOOP_FILE
         if closed.is_file():
             scored = json.loads(closed.read_text())
+            versions[str(closed)] = results_version(scored)
             overall = scored["aggregate"][-1]
             job.closed_loop = {k: float(overall[k]["mean"]) for k in CLOSED_LOOP_KEYS}
             job.episodes = list(scored.get("episodes") or [])
         for mode in CLOSED_LOOP_INTERVENTIONS:
             scored_file = job_dir / f"closed_loop_{mode}.json"
             if scored_file.is_file():
-                overall = json.loads(scored_file.read_text())["aggregate"][-1]
-                job.closed_interventions[mode] = float(overall["success"]["mean"])
+                scored = json.loads(scored_file.read_text())
+                versions[str(scored_file)] = results_version(scored)
+                job.closed_interventions[mode] = float(scored["aggregate"][-1]["success"]["mean"])
         intervened = job_dir / INTERVENTIONS_FILE
         if intervened.is_file():
             job.interventions = {k: float(v) for k, v in json.loads(intervened.read_text()).items()}
         if job.curves:
             jobs.append(job)
+    try:
+        version = require_one_version(versions) if versions else None
+    except ValueError as error:
+        raise ReportError(str(error)) from None
+    for job in jobs:
+        job.benchmark_version = version
     if not jobs:
         raise ReportError(
             f"no training job with a metrics.csv holding validation control MSE or primitive accuracy "
@@ -704,7 +717,8 @@ def write_report(
         difference rows, "convergence": {"target", "range"}}``.
 
     Raises:
-        ReportError: (before writing anything) when the folder has nothing to report.
+        ReportError: (before writing anything) when the folder has nothing to report, or closed-loop
+            results of different benchmark versions.
     """
     jobs = load_jobs(multirun, columns)
     out = Path(out_dir)
@@ -719,6 +733,9 @@ def write_report(
         f"with val control MSE <= {CONVERGENCE_FACTOR} x the grid's best = {target:.4f}; auc_control_mse: "
         f"mean val control MSE over steps {start:.0f}..{stop:.0f} (the range every job covers).\n"
     )
+    version = next((j.benchmark_version for j in jobs if j.benchmark_version is not None), None)
+    if version is not None:
+        notes += f"Closed-loop scores: benchmark v{version} (`mtlfd.eval.suites.BENCHMARK_VERSION`).\n"
     sections = [f"# Ablation report: {Path(multirun).resolve()}\n", markdown_table(rows), notes]
     if paired:
         sections += [
@@ -742,6 +759,7 @@ def write_report(
     md.write_text("\n".join(sections))
     js = out / "report.json"
     payload = {
+        "benchmark_version": version,
         "interventions": interventions,
         "multirun": str(multirun),
         "rows": rows,

@@ -10,6 +10,7 @@ seed give the same scores whatever the number of workers.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -22,7 +23,7 @@ import numpy as np
 
 from mtlfd.eval import simlink
 from mtlfd.eval.metrics import EpisodeMetrics, aggregate, episode_row, format_interval
-from mtlfd.eval.suites import EpisodeSpec, Suite, timeout_s
+from mtlfd.eval.suites import BENCHMARK_VERSION, EpisodeSpec, Suite, timeout_s
 
 #: Env seeds tried when looking for a route of the task's shape (straight routes are ~2% of random
 #: one-goal routes in the default town; the short tiers run without traffic, so a try costs ~1 ms).
@@ -239,7 +240,8 @@ def run_suite(
         on_result: called with each finished :class:`EpisodeResult` (e.g. to write its video).
 
     Returns:
-        ``{"suite", "policy", "episodes": [rows sorted by id], "aggregate": [...], "wall_s"}``.
+        ``{"benchmark_version", "suite", "policy", "traffic": [the counts each (town, tier) resolved
+        to], "episodes": [rows sorted by id], "aggregate": [...], "wall_s"}``.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -254,8 +256,10 @@ def run_suite(
             advance(result.row)
     rows.sort(key=lambda r: r["id"])
     return {
+        "benchmark_version": BENCHMARK_VERSION,
         "suite": suite.name,
         "policy": policy_spec.label,
+        "traffic": [dict(row) for row in suite.traffic],
         "episodes": rows,
         "aggregate": aggregate(rows),
         "wall_s": time.perf_counter() - start,
@@ -296,23 +300,48 @@ class _progress:
 
 def markdown_table(results: Mapping[str, Any], keys: Sequence[str] | None = None) -> str:
     """The aggregate as a markdown table: one row per (task, traffic, town) + ``all``, mean [95% CI]
-    (:func:`mtlfd.eval.metrics.aggregate`: rates' intervals stay inside [0, 1])."""
+    (:func:`mtlfd.eval.metrics.aggregate`: rates' intervals stay inside [0, 1]), and the smallest
+    success difference the row's episode count can detect
+    (:func:`mtlfd.eval.metrics.min_detectable_difference`)."""
     keys = keys or (
         "success", "route_completion", "driving_score", "collision_vehicle", "collision_pedestrian",
-        "collision_static", "opposite_lane_time_frac", "sidewalk_time_frac", "infractions_per_km",
-        "avg_speed_ms",
+        "collision_static", "red_light", "opposite_lane_time_frac", "sidewalk_time_frac",
+        "infractions_per_km", "avg_speed_ms",
     )  # fmt: skip
-    head = ["task", "traffic", "town", "seeds", "episodes", *keys]
+    head = ["task", "traffic", "town", "seeds", "episodes", "detectable Δ success", *keys]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in results["aggregate"]:
+        detectable = row.get("detectable_difference")
         cells = [
             str(row["task"]),
             str(row["traffic"]),
             str(row["town"]),
             str(row["n_seeds"]),
             str(row["n_episodes"]),
+            "–" if detectable is None or not math.isfinite(detectable) else f"{detectable:.2f}",
         ]
         cells += [format_interval(row[key]) for key in keys]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def traffic_table(results: Mapping[str, Any]) -> str:
+    """The vehicles and pedestrians each (town, traffic tier) of the results resolved to, with the
+    town's road length and spawn capacity (empty for results without the counts)."""
+    rows = results.get("traffic") or []
+    if not rows:
+        return ""
+    head = ["town", "traffic", "road km", "vehicles", "pedestrians", "vehicles / km", "pedestrians / km",
+            "vehicle capacity"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        km = float(row["road_km"])
+        per_km = [
+            "–" if row[key] is None or km <= 0 else f"{int(row[key]) / km:.1f}"
+            for key in ("n_vehicles", "n_pedestrians")
+        ]
+        cells = [row["town"], row["traffic"], f"{km:.2f}", str(row["n_vehicles"]), str(row["n_pedestrians"]),
+                 *per_km, str(row["vehicle_capacity"])]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -320,17 +349,27 @@ def markdown_table(results: Mapping[str, Any], keys: Sequence[str] | None = None
 def write_results(
     results: Mapping[str, Any], out_dir: str | Path, name: str = "closed_loop"
 ) -> tuple[Path, Path]:
-    """Writes ``<name>.json`` (episodes + aggregate) and ``<name>.md`` (the table) into ``out_dir``."""
+    """Writes ``<name>.json`` (episodes + aggregate) and ``<name>.md`` (the table, the resolved traffic
+    counts and the benchmark version) into ``out_dir``."""
+    from mtlfd.eval.suites import results_version
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / f"{name}.json", out / f"{name}.md"
     js.write_text(json.dumps(results, indent=2, default=_json_default))
-    title = f"# Closed loop: {results['policy']} on suite `{results['suite']}`\n\n"
+    title = (
+        f"# Closed loop: {results['policy']} on suite `{results['suite']}` "
+        f"(benchmark v{results_version(results)})\n\n"
+    )
     note = (
         f"\nmean [95% CI]: Wilson (success) or percentile bootstrap (other scores) over episodes; "
-        f"{len(results['episodes'])} episodes, {results['wall_s']:.0f} s wall.\n"
+        f"{len(results['episodes'])} episodes, {results['wall_s']:.0f} s wall. detectable Δ success: the "
+        "smallest success difference from another policy on as many episodes that a two-sided "
+        "two-proportion test at 5% detects with 80% power, around the row's rate.\n"
     )
-    md.write_text(title + markdown_table(results) + note)
+    traffic = traffic_table(results)
+    counts = f"\n## Traffic per town\n\n{traffic}" if traffic else ""
+    md.write_text(title + markdown_table(results) + note + counts)
     return js, md
 
 

@@ -42,6 +42,14 @@ def make_env(sim_cfg: Mapping[str, Any]) -> Any:
     return gym.make(ENV_ID, config=dict(sim_cfg), disable_env_checker=True)
 
 
+def town_of(sim_cfg: Mapping[str, Any]) -> Any:
+    """The (cached) :class:`~mtlfd.sim.town.Town` a sim config lays out, without building an env: its
+    ``road_length_km`` scales a traffic tier's densities and its ``vehicle_capacity`` bounds them."""
+    from mtlfd.sim.config import DEFAULT_TOWN, get_town
+
+    return get_town(sim_cfg.get("town") or DEFAULT_TOWN)
+
+
 def _turns(world: Any) -> int:
     from mtlfd.sim.town import LEFT, RIGHT
 

@@ -148,18 +148,12 @@ class SimConfig:
             if fov is not None and not 0.0 < float(fov) < 180.0:
                 raise ValueError(f"sensors.{key}.fov_deg must be in (0, 180) degrees, got {fov}")
         town = get_town(self.town)
-        capacity = _vehicle_capacity(town)
+        capacity = town.vehicle_capacity
         if self.n_vehicles > capacity:
             raise ValueError(
                 f"the town has room for about {capacity} vehicles, {self.n_vehicles} requested; "
                 "use a larger town (town.nx, town.ny, town.block_length) or fewer vehicles"
             )
-
-
-def _vehicle_capacity(town: Town) -> int:
-    """NPCs that fit at spawn: one per 24 m of usable road lane (half the spawn packing)."""
-    usable = (town.length[town.road_lane_ids] - 20.0).clip(min=0.0)
-    return int((usable // 12.0).sum()) // 2
 
 
 def _dataclass_from(cls: type, values: Any, key: str) -> Any:

@@ -143,6 +143,22 @@ class Town:
         return float(self.length[road].sum() / 2.0)
 
     @property
+    def road_length_km(self) -> float:
+        """:attr:`road_length_m` in km: what traffic densities (vehicles per km of road) scale with."""
+        return self.road_length_m / 1000.0
+
+    @property
+    def vehicle_capacity(self) -> int:
+        """NPC vehicles that fit at spawn: one per 24 m of usable road lane.
+
+        Spawning packs one car per 12 m of each road lane (minus 20 m near its junctions); half of
+        that packing is the most a town is given, so that traffic still moves (a town at its spawn
+        packing is a standing queue).
+        """
+        usable = (self.length[self.road_lane_ids] - 20.0).clip(min=0.0)
+        return int((usable // 12.0).sum()) // 2
+
+    @property
     def road_lane_ids(self) -> np.ndarray:
         """Ids of the lanes between junctions (where vehicles spawn)."""
         return np.flatnonzero(~self.is_connector)
