@@ -11,8 +11,11 @@ Optionally, an encoder also exposes its spatial feature map, which spatial fusio
   that ``forward(x) == forward_spatial(x).mean((2, 3))``.
 
 Encoders without them (plugins written before) keep working with every non-spatial fusion.
+
+A wrong ``in_channels`` (not 3 per frame) is rejected in one sentence by :mod:`.stem`, which also
+widens a torchvision network's first convolution to the stacked frames.
 """
 
-from mtlfd.models.encoders import resnet, small_cnn
+from mtlfd.models.encoders import mobile, resnet, small_cnn, stem
 
-__all__ = ["resnet", "small_cnn"]
+__all__ = ["mobile", "resnet", "small_cnn", "stem"]

@@ -14,6 +14,7 @@ import torch
 import torchvision
 from torch import nn
 
+from mtlfd.models.encoders.stem import check_in_channels, replace_stem
 from mtlfd.registries import ENCODERS
 
 _ARCHS = {18: torchvision.models.resnet18, 34: torchvision.models.resnet34, 50: torchvision.models.resnet50}
@@ -40,15 +41,19 @@ class ResNetEncoder(nn.Module):
         in_channels: input channels, 3 per stacked RGB frame (18 for the paper's 6 frames).
         weights_path: optional local torchvision ``state_dict`` (``.pth``) of the same depth; a 3-channel
             stem is inflated across frames, an ``in_channels`` stem is loaded as is.
+
+    Raises:
+        ValueError: an unknown depth or an ``in_channels`` that is not 3 per stacked frame.
     """
 
     def __init__(self, depth: int, in_channels: int, weights_path: str | None = None) -> None:
         super().__init__()
         if depth not in _ARCHS:
             raise ValueError(f"resnet depth must be one of {sorted(_ARCHS)}, got {depth}")
+        check_in_channels(f"resnet{depth}", in_channels)
         net = _ARCHS[depth](weights=None)
         self.depth = depth
-        net.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
+        replace_stem(net, in_channels)  # conv1: 7x7, stride 2, 64 channels
         self.out_dim: int = net.fc.in_features
         self.spatial_dim: int = self.out_dim  # layer4 channels: 512 (18, 34) or 2048 (50)
         net.fc = nn.Identity()
