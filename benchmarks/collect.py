@@ -1,4 +1,4 @@
-"""Collects every benchmark's markdown table from ``benchmarks/results/`` into ``docs/benchmarks.md``.
+"""Collects every benchmark's markdown table from ``benchmarks/results/`` into ``docs/speed.md``.
 
 Run the benchmark scripts first (each writes ``results/<name>.{json,md}``), then:
 
@@ -40,6 +40,8 @@ def collect(results: Path = HERE / "results") -> str:
         "2-core CPU machine the project is developed on; no GPU was available for these runs). "
         "The machine was shared with other jobs while several of them ran, so absolute numbers are "
         "pessimistic; each script runs its baseline side by side, so the ratios are the figures to trust. "
+        "The scripts share `benchmarks/harness.py` (arguments, interleaved timing rounds, JSON + markdown); "
+        "the studies that are not speed measurements are in `experiments/`. "
         "Regenerate this page with `python benchmarks/collect.py`.\n",
     ]
     for stem, title, script in SECTIONS:
@@ -52,8 +54,8 @@ def collect(results: Path = HERE / "results") -> str:
 
 
 def main() -> None:
-    """Writes docs/benchmarks.md."""
-    out = HERE.parent / "docs" / "benchmarks.md"
+    """Writes docs/speed.md."""
+    out = HERE.parent / "docs" / "speed.md"
     out.write_text(collect())
     print(f"wrote {out}")
 

@@ -29,7 +29,7 @@ dagger:
   evaluate: true  # score every iteration closed-loop on the suite (false: only the last)
   # the expert takes over for takeover_s when the policy drifts out of its lane, stalls where the
   # expert would drive, or (brake_gap set) brakes brake_gap less than the expert for brake_s while
-  # moving; brake_gap stays null, since 0.5 trained worse drive_cpu policies (docs/benchmark.md).
+  # moving. brake_gap stays null: 0.5 trained worse policies (experiments/brake_gap).
   # safety=null: the policy drives until a collision / off-road ends the episode
   safety: {max_lateral_m: 1.0, stall_s: 2.0, stall_speed_ms: 0.5, go_throttle: 0.2, takeover_s: 3.0,
            brake_gap: null, brake_s: 0.5}

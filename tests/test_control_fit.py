@@ -1,4 +1,5 @@
-"""``benchmarks/control_fit.py``: every policy on every run's frames, grouped by the expert's brake."""
+"""``experiments/traffic_cell/control_fit.py``: every policy on every run's frames, grouped by the
+expert's brake."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from mtlfd.data.windows import frame_ids
 from mtlfd.names import AFFORDANCES
 from mtlfd.paths import REPO_ROOT
 
-SCRIPT = REPO_ROOT / "benchmarks" / "control_fit.py"
+SCRIPT = REPO_ROOT / "experiments" / "traffic_cell" / "control_fit.py"
 
 
 def _run(root: Path, seed: int) -> Path:
@@ -42,7 +43,7 @@ def test_rollout_mask_keeps_only_the_later_iterations(tmp_path: Path) -> None:
     demos = store.DemoStore(_run(tmp_path / "a", 0) / "data")
     _, starts = demos.load(["speed"])
     episode_index = frame_ids(list(demos.episodes), starts)["episode_index"]
-    fit = load_script("benchmarks/control_fit.py")
+    fit = load_script("experiments/traffic_cell/control_fit.py")
     assert fit.rollout_mask(demos, episode_index, None).all()
     assert fit.rollout_mask(demos, episode_index, 3).tolist() == [False] * 60 + [True] * 60
     assert not fit.rollout_mask(demos, episode_index, 4).any()
@@ -78,7 +79,7 @@ def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -
 
 
 def test_the_probe_learns_a_brake_rule_from_its_inputs() -> None:
-    fit = load_script("benchmarks/control_fit.py")
+    fit = load_script("experiments/traffic_cell/control_fit.py")
     rng = np.random.default_rng(0)
     inputs = rng.uniform(size=(600, 30)).astype(np.float32)
     brake = (inputs[:, 0] < 0.3).astype(np.float32)  # "brake when the lead is near"
@@ -89,7 +90,7 @@ def test_the_probe_learns_a_brake_rule_from_its_inputs() -> None:
 
 
 def test_a_predicted_variant_replaces_only_its_affordance() -> None:
-    fit = load_script("benchmarks/control_fit.py")
+    fit = load_script("experiments/traffic_cell/control_fit.py")
     frames, width = 5, len(AFFORDANCES)
     labels = {
         "affordances": np.full((frames, width), 25.0, np.float32),

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fixtures_data import make_synthetic_store, synthetic_episode, tiny_sim_cfg
+from fixtures_data import make_synthetic_store, tiny_sim_cfg
 
 from mtlfd.dagger import collect
 from mtlfd.dagger.actor import MixingActor, Safety
@@ -230,15 +230,3 @@ def test_a_start_checkpoint_with_another_camera_is_refused(tmp_path: Path) -> No
     check_start_camera(str(path), {"width": 64, "height": 36, "fov_deg": 100.0})  # its own camera: fine
     with pytest.raises(CheckpointError, match="trained with camera width=64 but the rollouts record"):
         check_start_camera(str(path), {"width": 128, "height": 72, "fov_deg": 100.0})
-
-
-def test_rollout_attrs_picks_rollouts_by_iteration_and_beta(tmp_path: Path) -> None:
-    root = make_synthetic_store(tmp_path / "agg", [5])  # episode 0: a demonstration
-    for index, (iteration, beta) in {10_000: (1, 0.5), 30_000: (3, 0.0), 40_000: (4, 0.5)}.items():
-        attrs = {"seed": index, "source": "dagger", "iteration": iteration, "beta": beta}
-        store.write_episode(root, index, synthetic_episode(5, seed=index), attrs)
-    demos = store.DemoStore(root)
-    assert sorted(collect.rollout_attrs(demos)) == [10_000, 30_000, 40_000]
-    assert sorted(collect.rollout_attrs(demos, from_iteration=3)) == [30_000, 40_000]
-    assert list(collect.rollout_attrs(demos, from_iteration=3, beta=0.0)) == [30_000]
-    assert collect.rollout_attrs(demos, beta=0.5)[40_000]["iteration"] == 4

@@ -1,4 +1,5 @@
-"""``benchmarks/rollout_collisions.py``: beta-0 collision rollouts classified by the expert's last brake."""
+"""``experiments/traffic_cell/rollout_collisions.py``: beta-0 collision rollouts classified by the
+expert's last brake."""
 
 from __future__ import annotations
 
@@ -8,14 +9,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from fixtures_data import synthetic_episode
+from fixtures_data import make_synthetic_store, synthetic_episode
 from fixtures_scripts import load_script
 
 from mtlfd.data import store
 from mtlfd.names import AFFORDANCES, BRAKE
 from mtlfd.paths import REPO_ROOT
 
-SCRIPT = REPO_ROOT / "benchmarks" / "rollout_collisions.py"
+SCRIPT = REPO_ROOT / "experiments" / "traffic_cell" / "rollout_collisions.py"
 LEAD = AFFORDANCES.index("lead_distance")
 
 
@@ -55,7 +56,7 @@ def _run(root: Path) -> Path:
 
 
 def test_the_brake_block_is_the_last_run_of_hard_brakes() -> None:
-    start = load_script("benchmarks/rollout_collisions.py").brake_block_start
+    start = load_script("experiments/traffic_cell/rollout_collisions.py").brake_block_start
     brake = np.array([1, 1, 0, 0, 1, 1, 1, 0, 1, 1], float)
     assert start(brake, window=3) == 8
     assert start(brake, window=4) == 8
@@ -86,3 +87,16 @@ def test_a_folder_without_data_is_one_sentence(tmp_path: Path) -> None:
     )
     assert done.returncode != 0
     assert f"{tmp_path / 'data'} does not exist" in done.stderr
+
+
+def test_rollout_attrs_picks_rollouts_by_iteration_and_beta(tmp_path: Path) -> None:
+    root = make_synthetic_store(tmp_path / "agg", [5])  # episode 0: a demonstration
+    for index, (iteration, beta) in {10_000: (1, 0.5), 30_000: (3, 0.0), 40_000: (4, 0.5)}.items():
+        attrs = {"seed": index, "source": "dagger", "iteration": iteration, "beta": beta}
+        store.write_episode(root, index, synthetic_episode(5, seed=index), attrs)
+    demos = store.DemoStore(root)
+    rollout_attrs = load_script("experiments/traffic_cell/rollouts.py").rollout_attrs
+    assert sorted(rollout_attrs(demos)) == [10_000, 30_000, 40_000]
+    assert sorted(rollout_attrs(demos, from_iteration=3)) == [30_000, 40_000]
+    assert list(rollout_attrs(demos, from_iteration=3, beta=0.0)) == [30_000]
+    assert rollout_attrs(demos, beta=0.5)[40_000]["iteration"] == 4

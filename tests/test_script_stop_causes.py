@@ -1,4 +1,5 @@
-"""scripts/stop_causes.py: one suite episode of the expert, every frame counted by its stop cause."""
+"""experiments/expert_town/stop_causes.py: one suite episode of the expert, every frame counted by its
+stop cause."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from mtlfd.paths import REPO_ROOT
 
 
 def _run(*args: str) -> str:
-    cmd = [sys.executable, "scripts/stop_causes.py", "--suite", "tiny", "--seed", "0", *args]
+    cmd = [sys.executable, "experiments/expert_town/stop_causes.py", "--suite", "tiny", "--seed", "0", *args]
     done = subprocess.run(cmd, cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     return done.stdout
@@ -28,6 +29,6 @@ def test_every_frame_of_the_episode_is_counted_once_by_its_stop_cause() -> None:
 
 def test_an_empty_town_reports_no_npcs_and_a_missing_town_is_one_sentence() -> None:
     assert "NPC mean speed / limit: no NPCs" in _run("--task", "straight", "--traffic", "empty")
-    cmd = [sys.executable, "scripts/stop_causes.py", "--suite", "tiny", "--town", "nowhere"]
+    cmd = [sys.executable, "experiments/expert_town/stop_causes.py", "--suite", "tiny", "--town", "nowhere"]
     done = subprocess.run(cmd, cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2 and "has no town 'nowhere'" in done.stderr

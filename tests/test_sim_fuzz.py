@@ -1,4 +1,5 @@
-"""A 10-episode slice of ``benchmarks/sim_fuzz.py``: random towns, densities, noise and cameras, all clean."""
+"""A 10-episode slice of ``experiments/sim_fuzz/sim_fuzz.py``: random towns, densities, noise and
+cameras, all clean."""
 
 from __future__ import annotations
 
@@ -10,8 +11,8 @@ from mtlfd.sim.config import SimConfig
 
 
 def _fuzz():
-    """The benchmark script as a module (``benchmarks/`` is not a package)."""
-    return load_script("benchmarks/sim_fuzz.py")
+    """The benchmark script as a module (``experiments/`` is not a package)."""
+    return load_script("experiments/sim_fuzz/sim_fuzz.py")
 
 
 def test_sampled_overrides_are_valid_configs() -> None:

@@ -2,7 +2,7 @@
 # The CPU recipe (docs/dagger.md): demonstrations, behaviour cloning and five DAgger iterations in the
 # default town with the small CNN on a 128x72 camera, sized for <= 60 min on a 2-core CPU.
 #   mtlfd-dagger dagger=drive_cpu
-# Then score it on both suites with seeds it never saw (docs/benchmark.md):
+# Then score it on both suites with seeds it never saw (docs/benchmark.md, the current scores):
 #   mtlfd-evaluate suite=town checkpoint=<run>/policy.ckpt 'suite.seeds=[10,11,12]'
 defaults:
   - override /sim: default
@@ -16,8 +16,7 @@ data:
   path: ${paths.data_dir}/demos_drive_cpu
   batch_size: 16
   val_fraction: 0.08
-  # no oversampling: data.sampling={start: 4, turn: 2, halt: 2} measured worse here (town slice 5/18
-  # against 12/18 without it, tiny suite 15/30 against 21/30; docs/benchmark.md)
+  # no oversampling: start/turn/halt weights drove worse here (experiments/drive_cpu_recipe)
   generate:
     frames: 18000   # ~30 default-town episodes, ~3 min with 2 workers
     max_frames: 600  # 100 s per episode: starts, junctions and traffic rather than long cruises
@@ -36,20 +35,18 @@ suite:
     - [one_turn, empty]
     - [navigation_dynamic, regular]
 dagger:
-  # three iterations left it at 0.5 x the expert's success on the town slice; two more of beta 0 follow
+  # the expert's share of the executed controls per iteration: BC, then five DAgger iterations
   beta: [1.0, 0.5, 0.25, 0.0, 0.0, 0.0]
-  # 16 rollouts and 1800 steps per iteration (was 12 and 1200: tiny suite 21/30 -> 28/30, town slice
-  # 12/18 -> 14/18 on unseen seeds at training seed 0; seeds 1, 2, 3: 24, 17, 29 of 30 and 12, 8, 13 of
-  # 18 (docs/benchmark.md: it drives in 3 of 4 training seeds); 35-43 min wall run alone on
-  # 2 cores; docs/benchmark.md)
+  # training steps per iteration, and rollouts per iteration; 16 x 1800 beat 12 x 1200, 32 x 1800
+  # and steps scaled with the aggregate (experiments/drive_cpu_recipe, experiments/traffic_cell)
   steps: [3000, 1800, 1800, 1800, 1800, 1800]
   episodes: 16
   max_frames: 600
   workers: 2
   evaluate: false  # only the shipped iteration is scored on the suite (time budget)
-  # ship the iteration that drives best on a slice of both suites, not the last one: one iteration can
-  # move the tiny suite from 28/30 to 18/30 (docs/benchmark.md, "Why the training seeds spread");
-  # iterations 2-5 x 18 episodes, 1-2 min each. Seeds apart from the in-loop suite's and the final evaluation's.
+  # ship the iteration that drives best on a slice of both suites (seeds apart from the in-loop suite's
+  # and the final evaluation's), not the last one; 4 x 18 episodes. Why: one iteration can undo the
+  # last one's gains (experiments/seed_spread)
   select:
     first: 2
     suites:

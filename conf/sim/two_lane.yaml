@@ -1,6 +1,6 @@
 # The default town with two lanes per direction: NPCs change lanes by MOBIL, the expert changes lanes
 # to reach the lane its turn leaves from (left turns from the inner lane, right turns from the outer).
-#   python scripts/sim_stats.py --sim two_lane --episodes 100 --out benchmarks/results/sim_stats_two_lane
+#   python experiments/sim_stats/sim_stats.py --sim two_lane --episodes 100   # its behaviour (experiments/sim_stats)
 #   mtlfd-generate sim=two_lane
 defaults:
   - default

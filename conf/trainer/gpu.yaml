@@ -1,6 +1,6 @@
 # @package _global_
 # One GPU, everything on: python train.py trainer=gpu (experiment=paper uses it).
-# Each setting is measured by benchmarks/gpu_train.py (docs/benchmarks.md) — switch one off to compare.
+# Each setting is measured by benchmarks/gpu_train.py (docs/speed.md) — switch one off to compare.
 defaults:
   - default@trainer
 trainer:

@@ -121,21 +121,6 @@ def iteration_episodes(root: str | Path, iteration: int) -> dict[int, Path]:
     return {i: p for i, p in store.complete_episodes(root).items() if lo <= i < hi}
 
 
-def rollout_attrs(
-    demos: store.DemoStore, from_iteration: int = 1, beta: float | None = None
-) -> dict[int, dict[str, Any]]:
-    """``{episode: attributes}`` of the DAgger rollouts of iterations >= ``from_iteration`` in
-    ``demos`` (demonstrations left out), and with ``beta`` only those driven with that beta."""
-    found = {episode: demos.attrs(episode) for episode in demos.episodes}
-    return {
-        episode: attrs
-        for episode, attrs in found.items()
-        if attrs.get("source") == "dagger"
-        and int(attrs.get("iteration", 0)) >= from_iteration
-        and (beta is None or float(attrs.get("beta", 1.0)) == beta)
-    }
-
-
 class _Worker:
     """Per-process state: the policy, built once per worker from the checkpoint."""
 

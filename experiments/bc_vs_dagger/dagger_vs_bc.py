@@ -13,9 +13,9 @@ Every variant is one ``mtlfd-dagger`` run (BC is the one-iteration run ``dagger.
 Each run's final policy is scored on the tiny suite with evaluation seeds that no tuning looked at
 (``--eval-seeds``); success is pooled over training seeds with a Wilson 95% interval, route completion
 with a bootstrap interval over episodes, and per-seed values are listed. Writes
-``benchmarks/results/dagger_vs_bc.{json,md}``.
+``experiments/bc_vs_dagger/results/dagger_vs_bc.{json,md}``.
 
-    python benchmarks/dagger_vs_bc.py --out /tmp/dvb --seeds 0,1,2 --lanes 2
+    python experiments/bc_vs_dagger/dagger_vs_bc.py --out outputs/dagger_vs_bc --seeds 0,1,2 --lanes 2
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
+ROOT = HERE.parents[1]
 #: The tiny recipe, as the quickstart runs it.
 CAMERA = ["sim.sensors.rgb.width=128", "sim.sensors.rgb.height=72"]
 VARIANTS: dict[str, list[str]] = {

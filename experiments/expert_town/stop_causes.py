@@ -1,14 +1,15 @@
 """Where an expert episode of the benchmark spends its time: each frame's visible stop cause.
 
-    .venv/bin/python scripts/stop_causes.py --town train --traffic dense --seed 2
-    .venv/bin/python scripts/stop_causes.py --town heldout --traffic regular --seed 1 --suite town
+    .venv/bin/python experiments/expert_town/stop_causes.py --town train --traffic dense --seed 2
+    .venv/bin/python experiments/expert_town/stop_causes.py --town heldout --traffic regular --seed 1 \\
+        --suite town
 
 It drives one episode of a suite (``conf/suite/<suite>.yaml``; task ``navigation_dynamic`` unless
 ``--task``) with the expert through :func:`mtlfd.eval.runner.run_episode`, the same episode
 ``mtlfd-evaluate suite=<suite> policy=expert 'suite.seeds=[SEED]' suite.episodes=1`` drives, and
 counts every frame by :func:`mtlfd.sim.affordances.stop_reason` (``moving`` when not stopped). It
 also reports the NPCs' mean speed as a share of their lane's limit: in a jam the traffic, not the
-expert, sets the pace. This is how the expert's town-suite timeouts in ``docs/benchmark.md`` were traced.
+expert, sets the pace. This is how the expert's town-suite timeouts (``experiments/expert_town``) were traced.
 """
 
 from __future__ import annotations

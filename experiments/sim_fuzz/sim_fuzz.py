@@ -7,10 +7,11 @@ short episode with ``record_episode`` (the generator's one recording path, primi
 It counts exceptions (with the seed and config that raised) and non-finite values in every float
 array of the episode (observations and labels alike)::
 
-    OMP_NUM_THREADS=1 python benchmarks/sim_fuzz.py                 # 1000 episodes
-    OMP_NUM_THREADS=1 python benchmarks/sim_fuzz.py --episodes 150  # a few minutes on 1 core
+    OMP_NUM_THREADS=1 python experiments/sim_fuzz/sim_fuzz.py                 # 1000 episodes
+    OMP_NUM_THREADS=1 python experiments/sim_fuzz/sim_fuzz.py --episodes 150  # a few minutes on 1 core
 
-writes ``benchmarks/results/sim_fuzz.{json,md}`` (``--out`` moves them) and exits 1 when anything failed.
+writes ``experiments/sim_fuzz/results/sim_fuzz.{json,md}`` (``--out`` moves them) and exits 1 when
+anything failed.
 Only values ``SimConfig`` accepts are sampled (see :func:`sample_overrides`), so a config rejection is
 itself a finding: it is counted as an exception at stage ``config``.
 """
@@ -77,7 +78,7 @@ def _int(rng: np.random.Generator, name: str, high: int | None = None) -> int:
 
 def sample_overrides(rng: np.random.Generator) -> dict[str, Any]:
     """One random set of sim config overrides, all inside what :class:`SimConfig` accepts."""
-    from mtlfd.sim.config import _vehicle_capacity, get_town
+    from mtlfd.sim.config import get_town
 
     nx = _int(rng, "nx")
     ny = _int(rng, "ny") if nx > 2 else int(rng.integers(3, int(RANGES["ny"][1]) + 1))  # 2x2: one loop
@@ -87,7 +88,7 @@ def sample_overrides(rng: np.random.Generator) -> dict[str, Any]:
         "block_length": round(float(rng.uniform(*RANGES["block_length"])), 1),
         "seed": int(rng.integers(0, 2**31 - 1)),
     }
-    capacity = _vehicle_capacity(get_town({"type": "grid", **town}))
+    capacity = get_town({"type": "grid", **town}).vehicle_capacity
     noise: dict[str, Any] = {"enabled": bool(rng.random() < 0.7)}
     if noise["enabled"]:
         noise.update(

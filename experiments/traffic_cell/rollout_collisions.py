@@ -15,11 +15,11 @@ block against the expert's. A car that brakes a fraction of what the expert asks
 before a lead vehicle it can see, fails to act on the label; a car whose expert saw nothing coming
 needs a different oracle, not more of the same labels.
 
-    .venv/bin/python benchmarks/rollout_collisions.py --runs /tmp/ds4/run /tmp/ds5/run /tmp/ds6/run \\
-        --from-iteration 3
+    .venv/bin/python experiments/traffic_cell/rollout_collisions.py --runs outputs/ds4/run outputs/ds5/run \\
+        outputs/ds6/run --from-iteration 3
 
 Each run folder is an ``mtlfd-dagger`` run (its ``data/`` aggregate). Writes
-``benchmarks/results/rollout_collisions.json`` and ``.md`` (``--out`` to change).
+``experiments/traffic_cell/results/rollout_collisions.json`` and ``.md`` (``--out`` to change).
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rollouts import rollout_attrs
 
-from mtlfd.dagger.collect import rollout_attrs
 from mtlfd.data.store import DemoStore
 from mtlfd.names import AFFORDANCES, BRAKE
 

@@ -28,11 +28,11 @@ An affordance whose prediction alone costs the probe most of its hard brakes is 
 policy lacks; a probe on predictions that brakes no more often than the control head says a control
 head reading those predictions directly would not brake more often either.
 
-    .venv/bin/python benchmarks/control_fit.py --runs /tmp/ds4/run /tmp/ds5/run /tmp/ds6/run \\
-        --from-iteration 3 --probe
+    .venv/bin/python experiments/traffic_cell/control_fit.py --runs outputs/ds4/run outputs/ds5/run \\
+        outputs/ds6/run --from-iteration 3 --probe
 
 Each run folder is an ``mtlfd-dagger`` run (``policy.ckpt`` and ``data/``). Writes
-``benchmarks/results/control_fit.json`` and ``.md`` (``--out`` to change).
+``experiments/traffic_cell/results/control_fit.json`` and ``.md`` (``--out`` to change).
 """
 
 from __future__ import annotations
@@ -45,8 +45,8 @@ from typing import Any
 
 import numpy as np
 import torch
+from rollouts import rollout_attrs
 
-from mtlfd.dagger.collect import rollout_attrs
 from mtlfd.data.datamodule import frames_to_float
 from mtlfd.data.store import DemoStore
 from mtlfd.data.windows import load_labels, load_windows

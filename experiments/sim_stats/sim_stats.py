@@ -1,9 +1,10 @@
 """Seeded expert episodes -> the simulator's must-show figures (issue 3), as JSON + a markdown table.
 
-    .venv/bin/python scripts/sim_stats.py --episodes 100          # default town, no cameras (~15 min)
-    .venv/bin/python scripts/sim_stats.py --episodes 5 --sim tiny # a smoke run
-    .venv/bin/python scripts/sim_stats.py --episodes 100 --lanes 2 --out benchmarks/results/sim_stats_2lanes
-    .venv/bin/python scripts/sim_stats.py --episodes 1 --figures docs/img  # + the docs pictures
+    .venv/bin/python experiments/sim_stats/sim_stats.py --episodes 100    # default town, no cameras (~15 min)
+    .venv/bin/python experiments/sim_stats/sim_stats.py --episodes 5 --sim tiny    # a smoke run
+    .venv/bin/python experiments/sim_stats/sim_stats.py --episodes 100 --lanes 2 \\
+        --out experiments/sim_stats/results/sim_stats_2lanes
+    .venv/bin/python experiments/sim_stats/sim_stats.py --episodes 1 --figures docs/img  # + the docs pictures
     # shards: --first-seed 1000 --episodes 50 --out a; --first-seed 1050 ... --out b;
     # then --merge a.json b.json
 
@@ -43,7 +44,7 @@ from mtlfd.sim.rollout import Demonstrator
 from mtlfd.sim.state import RED
 from mtlfd.sim.traffic import FAR_M
 
-RESULTS = REPO_ROOT / "benchmarks" / "results"
+RESULTS = Path(__file__).resolve().parent / "results"
 _SIDEWALK = AFFORDANCES.index("sidewalk_fraction")
 #: A frame is "noise-free" when no noise acted in the last this many seconds (its swerve has settled).
 NOISE_SETTLE_S = 3.0
