@@ -23,8 +23,6 @@ Measured:
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import random
 import shutil
@@ -36,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import harness
 import numpy as np
 import torch
 from omegaconf import OmegaConf
@@ -43,9 +42,7 @@ from omegaconf import OmegaConf
 from mtlfd.data import store
 from mtlfd.data.datamodule import DemoDataModule
 from mtlfd.data.schema import ARRAYS
-from mtlfd.paths import REPO_ROOT, config_dir
-
-RESULTS = REPO_ROOT / "benchmarks" / "results"
+from mtlfd.paths import config_dir
 
 
 def compose(config: str, overrides: list[str]) -> Any:
@@ -203,14 +200,15 @@ def markdown(results: dict[str, Any]) -> str:
         f"`{results['command']}` on {results['machine']}.",
         "",
     ]
-    lines += ["| measure | value |", "|---|---|"]
-    for key, value in results["figures"].items():
-        lines.append(f"| {key} | {value:,.1f} |" if isinstance(value, float) else f"| {key} | {value} |")
+    lines += harness.table(
+        ("measure", "value"),
+        [(key, f"{v:,.1f}" if isinstance(v, float) else v) for key, v in results["figures"].items()],
+    )
     return "\n".join(lines) + "\n"
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--path", type=Path, help="existing dataset (default: generate one in a temp folder)")
     parser.add_argument("--sim", default="default", help="conf/sim option used when generating")
     parser.add_argument("--override", action="append", default=[], help="extra Hydra override for generation")
@@ -221,7 +219,7 @@ def main() -> None:
     parser.add_argument("--model-steps", type=int, default=3, help="0 skips the model measurement")
     parser.add_argument("--kills", type=int, default=0, help="SIGKILL/resume rounds (0 = skip)")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    harness.set_threads(args.threads)
     sim = [f"sim={args.sim}", *args.override]
     tmp = Path(tempfile.mkdtemp(prefix="mtlfd_bench_"))
     figures: dict[str, Any] = {}
@@ -263,10 +261,7 @@ def main() -> None:
         f"load average {os.getloadavg()[0]:.1f} at the end (other jobs share the cores)",
         "figures": figures,
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "data_pipeline.json").write_text(json.dumps(results, indent=2, default=float))
-    (RESULTS / "data_pipeline.md").write_text(markdown(results))
-    print(markdown(results))
+    harness.write(args.out, "data_pipeline", results, markdown(results))
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ against torch fp32 over the timed steps is reported with each row.
     .venv/bin/python benchmarks/export_runtime.py                          # 128x72 (CPU recipe) + 320x180
     .venv/bin/python benchmarks/export_runtime.py --encoders small_cnn --sizes 128x72 --repeats 50
 
-Writes ``benchmarks/results/export_runtime_cpu.json`` and ``.md``.
+Writes ``export_runtime_cpu.json`` and ``.md`` into ``--out`` (default ``benchmarks/results``).
 """
 
 from __future__ import annotations
@@ -24,11 +24,10 @@ import argparse
 import json
 import platform
 import shutil
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
+import harness
 import numpy as np
 import torch
 
@@ -37,7 +36,6 @@ from mtlfd.eval.policy import Policy
 from mtlfd.models import build_network
 from mtlfd.plugins import load_builtins
 
-RESULTS = Path(__file__).parent / "results"
 RUNTIMES = ("torch fp32", "torch bf16", "onnxruntime fp32", "onnxruntime int8")
 
 
@@ -84,9 +82,9 @@ def quantized_copy(export_dir: Path, out_dir: Path, windows: list[dict[str, np.n
 def measure(encoder: str, height: int, width: int, args: argparse.Namespace, work: Path) -> list[dict]:
     """Median CPU and wall ms of a policy step for every runtime, and the max |controls - torch fp32|."""
     ckpt = write_checkpoint(work / f"{encoder}_{width}.ckpt", encoder, height, width)
-    start = time.perf_counter()
-    onnx_dir = export_checkpoint(ckpt, work / f"{encoder}_{width}_onnx", "onnx").parent
-    export_s = time.perf_counter() - start
+    with harness.Stopwatch() as watch:
+        onnx_dir = export_checkpoint(ckpt, work / f"{encoder}_{width}_onnx", "onnx").parent
+    export_s = watch.wall_ms / 1e3
     rng = np.random.default_rng(0)
     steps = [
         {"rgb": rng.integers(0, 256, (height, width, 3), np.uint8), "speed": [6.0], "command": i % 4}
@@ -104,22 +102,15 @@ def measure(encoder: str, height: int, width: int, args: argparse.Namespace, wor
         "onnxruntime fp32": Policy.from_export(onnx_dir),
         "onnxruntime int8": Policy.from_export(int8_dir),
     }
-    wall: dict[str, list[float]] = {name: [] for name in policies}
-    cpu: dict[str, list[float]] = {name: [] for name in policies}
-    controls: dict[str, list[np.ndarray]] = {name: [] for name in policies}
-    for i, obs in enumerate(steps):
-        for name, policy in policies.items():  # interleaved: the same load for every runtime
-            w0, c0 = time.perf_counter(), time.process_time()
-            action = policy.act(obs)
-            if i >= args.warmup:
-                cpu[name].append((time.process_time() - c0) * 1e3)
-                wall[name].append((time.perf_counter() - w0) * 1e3)
-                controls[name].append(action)
-    eager_cpu, eager_wall = statistics.median(cpu["torch fp32"]), statistics.median(wall["torch fp32"])
+    # interleaved: every runtime sees the same load; round i steps every policy with observation i
+    calls = {name: (lambda i, policy=policy: policy.act(steps[i])) for name, policy in policies.items()}
+    timed = harness.interleaved(calls, args.repeats, args.warmup)
+    eager = timed["torch fp32"]
+    eager_cpu, eager_wall = eager.median_cpu_ms, eager.median_wall_ms
     rows = []
     for name in policies:
-        cpu_ms, wall_ms = statistics.median(cpu[name]), statistics.median(wall[name])
-        diff = float(np.abs(np.stack(controls[name]) - np.stack(controls["torch fp32"])).max())
+        cpu_ms, wall_ms = timed[name].median_cpu_ms, timed[name].median_wall_ms
+        diff = float(np.abs(np.stack(timed[name].outputs) - np.stack(eager.outputs)).max())
         rows.append(
             {"encoder": encoder, "size": f"{width}x{height}", "runtime": name, "cpu_ms": cpu_ms,
              "wall_ms": wall_ms, "vs_eager_cpu": cpu_ms / eager_cpu, "vs_eager_wall": wall_ms / eager_wall,
@@ -130,14 +121,13 @@ def measure(encoder: str, height: int, width: int, args: argparse.Namespace, wor
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--encoders", nargs="+", default=["small_cnn", "resnet18", "resnet50"])
     parser.add_argument("--sizes", nargs="+", default=["128x72", "320x180"], help="WIDTHxHEIGHT")
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--warmup", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)  # onnxruntime follows torch's setting (ExportedModel)
+    harness.set_threads(args.threads)
     load_builtins("models")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -147,33 +137,32 @@ def main() -> None:
                 rows += measure(encoder, height, width, args, Path(tmp))
     import onnxruntime
 
-    meta = {
-        "device": platform.processor() or platform.machine(),
-        "threads": args.threads,
-        "torch": torch.__version__,
-        "onnxruntime": onnxruntime.__version__,
-        "repeats": args.repeats,
-    }
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "export_runtime_cpu.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    meta = harness.machine(
+        device=platform.processor() or platform.machine(),
+        threads=args.threads,
+        torch=torch.__version__,
+        onnxruntime=onnxruntime.__version__,
+        repeats=args.repeats,
+    )
     lines = [
         f"Policy step (`Policy.act`, batch 1, 6 frames, attention fusion), {meta['device']}, "
         f"{args.threads} thread(s), median of {args.repeats} interleaved steps; torch "
         f"{meta['torch']}, onnxruntime {meta['onnxruntime']}. CPU = process CPU time (robust to the "
         "other jobs on a shared machine), wall = elapsed; x eager = the ratio to torch fp32.",
         "",
-        "| encoder | camera | runtime | CPU ms | x eager CPU | wall ms | x eager wall | max control diff |",
-        "|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        cells = (r["cpu_ms"], r["vs_eager_cpu"], r["wall_ms"], r["vs_eager_wall"])
-        lines.append(
-            f"| {r['encoder']} | {r['size']} | {r['runtime']} | "
-            + " | ".join(f"{v:.2f}" for v in cells)
-            + f" | {r['max_control_diff']:.1e} |"
-        )
-    (RESULTS / "export_runtime_cpu.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    header = ("encoder", "camera", "runtime", "CPU ms", "x eager CPU", "wall ms", "x eager wall",
+              "max control diff")  # fmt: skip
+    lines += harness.table(
+        header,
+        [
+            (r["encoder"], r["size"], r["runtime"],
+             *(f"{r[k]:.2f}" for k in ("cpu_ms", "vs_eager_cpu", "wall_ms", "vs_eager_wall")),
+             f"{r['max_control_diff']:.1e}")
+            for r in rows
+        ],
+    )  # fmt: skip
+    harness.write(args.out, "export_runtime_cpu", {"meta": meta, "rows": rows}, lines)
 
 
 if __name__ == "__main__":

@@ -28,13 +28,13 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
 import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import harness
 import lightning.pytorch as pl
 import numpy as np
 import torch
@@ -48,7 +48,6 @@ from mtlfd.models import build_network
 from mtlfd.training.module import MTLfDModule
 from mtlfd.training.train import load_components
 
-RESULTS = Path(__file__).parent / "results"
 #: The default recipe's augmentations (conf/data/default.yaml).
 AUGMENT = {
     "gaussian_blur": {"p": 0.2, "sigma": [0.3, 1.5], "kernel": 5},
@@ -211,15 +210,14 @@ def latency_rows(args: argparse.Namespace, device: torch.device, sync) -> list[d
         )
         for precision in ("32", "bf16"):
             policy = Policy(net, spec, name=encoder, device=str(device), precision=precision)
-            times = []
-            for i in range(args.latency_steps + 5):
-                sync()
-                start = time.perf_counter()
-                policy.act({"rgb": frames[i % 8], "speed": [5.0], "command": i % 4})
-                sync()
-                if i >= 5:
-                    times.append((time.perf_counter() - start) * 1e3)
-            rows.append({"encoder": encoder, "precision": precision, "step_ms": statistics.median(times)})
+            sync()
+            act = {
+                "act": lambda i, policy=policy: policy.act(
+                    {"rgb": frames[i % 8], "speed": [5.0], "command": i % 4}
+                )
+            }
+            timed = harness.interleaved(act, args.latency_steps, warmup=5, sync=sync)["act"]
+            rows.append({"encoder": encoder, "precision": precision, "step_ms": timed.median_wall_ms})
     return rows
 
 
@@ -276,7 +274,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def markdown(results: dict[str, Any]) -> str:
-    """The results as the tables docs/benchmarks.md quotes."""
+    """The results as the tables docs/speed.md quotes."""
     meta = results["meta"]
     lines = [
         f"Training throughput, batch {meta['input']}, {meta['device']}, torch {meta['torch']}, "
@@ -303,7 +301,7 @@ def markdown(results: dict[str, Any]) -> str:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = harness.parser(__doc__, threads=False)
     parser.add_argument("--encoders", nargs="+", default=["resnet50", "resnet18", "small_cnn"])
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--height", type=int, default=180)
@@ -319,7 +317,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--no-compile", dest="compile", action="store_false")
     parser.add_argument("--budget-s", type=float, default=400.0, help="start no new row after this")
     parser.add_argument("--accelerator", default="gpu", choices=["gpu", "cpu"])
-    parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--smoke", action="store_true", help="CPU, tiny sizes: checks every code path")
     args = parser.parse_args(argv)
     if args.smoke:
@@ -333,11 +330,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     results = run(args)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "gpu_train.json").write_text(json.dumps(results, indent=2))
-    text = markdown(results)
-    (args.out / "gpu_train.md").write_text(text)
-    print(text)
+    harness.write(args.out, "gpu_train", results, markdown(results))
     return results
 
 

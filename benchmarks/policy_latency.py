@@ -8,7 +8,7 @@ overhead. Encoders: small_cnn and resnet50; precisions fp32 and bf16 (autocast);
     .venv/bin/python benchmarks/policy_latency.py                # 320x180, as the paper
     .venv/bin/python benchmarks/policy_latency.py --device cuda --threads 4
 
-Writes ``benchmarks/results/policy_latency_<device>.json`` and ``.md``.
+Writes ``policy_latency_<device>.json`` and ``.md`` into ``--out`` (default ``benchmarks/results``).
 """
 
 from __future__ import annotations
@@ -16,40 +16,14 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
-import time
-from collections.abc import Callable
-from pathlib import Path
 
+import harness
 import numpy as np
 import torch
 
 from mtlfd.eval.policy import Policy
 from mtlfd.models import build_network
 from mtlfd.plugins import load_builtins
-
-RESULTS = Path(__file__).parent / "results"
-
-
-def _timeit_pair(
-    first: Callable[[], object],
-    second: Callable[[], object],
-    repeats: int,
-    warmup: int,
-    sync: Callable[[], None],
-) -> tuple[list[float], list[float]]:
-    """Wall-clock ms of ``repeats`` calls of each, interleaved so both see the same machine load."""
-    for _ in range(warmup):
-        first(), second()
-    sync()
-    times: tuple[list[float], list[float]] = ([], [])
-    for _ in range(repeats):
-        for fn, out in ((first, times[0]), (second, times[1])):
-            start = time.perf_counter()
-            fn()
-            sync()
-            out.append((time.perf_counter() - start) * 1e3)
-    return times
 
 
 def measure(encoder: str, precision: str, args: argparse.Namespace) -> dict[str, object]:
@@ -75,8 +49,10 @@ def measure(encoder: str, precision: str, args: argparse.Namespace) -> dict[str,
             return net(window, speed, command)["controls"]
 
     sync = torch.cuda.synchronize if args.device.startswith("cuda") else (lambda: None)
-    step_ms, bare_ms = _timeit_pair(lambda: policy.act(obs), bare, args.repeats, args.warmup, sync)
-    step, fwd = statistics.median(step_ms), statistics.median(bare_ms)
+    calls = {"step": lambda _: policy.act(obs), "bare": lambda _: bare()}
+    timings = harness.interleaved(calls, args.repeats, args.warmup, sync)
+    step_ms, bare_ms = timings["step"].wall_ms, timings["bare"].wall_ms
+    step, fwd = timings["step"].median_wall_ms, timings["bare"].median_wall_ms
     return {
         "encoder": encoder,
         "precision": precision,
@@ -91,7 +67,7 @@ def measure(encoder: str, precision: str, args: argparse.Namespace) -> dict[str,
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--encoders", nargs="+", default=["small_cnn", "resnet50"])
     parser.add_argument("--precisions", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
     parser.add_argument("--height", type=int, default=180)
@@ -99,10 +75,9 @@ def main() -> None:
     parser.add_argument("--history", type=int, default=6)
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--warmup", type=int, default=5)
-    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    harness.set_threads(args.threads)
     load_builtins("models")
     rows = []
     for encoder in args.encoders:
@@ -112,30 +87,29 @@ def main() -> None:
             rows.append(row)
             print(json.dumps(row))
     device = torch.cuda.get_device_name() if args.device.startswith("cuda") else platform.processor() or "cpu"
-    meta = {
-        "device": device,
-        "threads": args.threads,
-        "input": f"1 x {args.history} x 3 x {args.height} x {args.width}",
-        "torch": torch.__version__,
-        "repeats": args.repeats,
-    }
-    RESULTS.mkdir(exist_ok=True)
+    meta = harness.machine(
+        device=device,
+        threads=args.threads,
+        input=f"1 x {args.history} x 3 x {args.height} x {args.width}",
+        torch=torch.__version__,
+        repeats=args.repeats,
+    )
     tag = "cuda" if args.device.startswith("cuda") else "cpu"
-    (RESULTS / f"policy_latency_{tag}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     lines = [
         f"Policy step vs bare forward, batch 1, {meta['input']}, {device}, {args.threads} thread(s), "
         f"median of {args.repeats} (ms).",
         "",
-        "| encoder | precision | policy step | bare forward | overhead | ratio | policy Hz |",
-        "|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['encoder']} | {r['precision']} | {r['policy_step_ms']:.2f} | {r['forward_ms']:.2f} | "
-            f"{r['overhead_ms']:+.2f} | {r['ratio']:.3f} | {r['policy_hz']:.1f} |"
-        )
-    (RESULTS / f"policy_latency_{tag}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    header = ("encoder", "precision", "policy step", "bare forward", "overhead", "ratio", "policy Hz")
+    lines += harness.table(
+        header,
+        [
+            (r["encoder"], r["precision"], f"{r['policy_step_ms']:.2f}", f"{r['forward_ms']:.2f}",
+             f"{r['overhead_ms']:+.2f}", f"{r['ratio']:.3f}", f"{r['policy_hz']:.1f}")
+            for r in rows
+        ],
+    )  # fmt: skip
+    harness.write(args.out, f"policy_latency_{tag}", {"meta": meta, "rows": rows}, lines)
 
 
 if __name__ == "__main__":

@@ -14,14 +14,11 @@ rows put every agent within 40 m of the ego: the worst case for the camera's pol
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import platform
-import time
-from pathlib import Path
 
 import cv2
+import harness
 import numpy as np
 
 from mtlfd.registries import SENSORS
@@ -31,7 +28,6 @@ from mtlfd.sim.sensors import coloured_raster
 from mtlfd.sim.state import SIDEWALK, Agents, MapRaster, TrafficLights, WorldSnapshot
 from mtlfd.sim.town import Town
 
-RESULTS = Path(__file__).parent / "results"
 SENSOR_CONFIGS = {"front_camera": DEFAULT_SENSORS["rgb"], "bev": DEFAULT_SENSORS["bev"]}  # the env's sensors
 
 
@@ -84,32 +80,28 @@ def time_sensor(sensor, raster: MapRaster, snapshots: list[WorldSnapshot]) -> di
     holds what other processes on a shared CPU took from it; ``best_wall_ms`` is the fastest frame.
     """
     sensor.render(raster, snapshots[0])
-    wall, cpu = [], []
-    for snap in snapshots:
-        start, start_cpu = time.perf_counter(), time.process_time()
-        sensor.render(raster, snap)
-        cpu.append(time.process_time() - start_cpu)
-        wall.append(time.perf_counter() - start)
+    timed = harness.interleaved({"render": lambda i: sensor.render(raster, snapshots[i])}, len(snapshots))
+    times = timed["render"]
     return {
-        "cpu_ms": round(1e3 * float(np.median(cpu)), 3),
-        "wall_ms": round(1e3 * float(np.median(wall)), 3),
-        "best_wall_ms": round(1e3 * min(wall), 3),
+        "cpu_ms": round(times.median_cpu_ms, 3),
+        "wall_ms": round(times.median_wall_ms, 3),
+        "best_wall_ms": round(min(times.wall_ms), 3),
     }
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--frames", type=int, default=100, help="frames timed per setting")
     parser.add_argument("--agents", type=int, nargs="+", default=[10, 120, 250], help="agent counts")
     parser.add_argument("--crowd-radius", type=float, default=40.0, help="m; the crowded (worst case) rows")
-    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
-    cv2.setNumThreads(1)
+    harness.set_threads(args.threads)
+    cv2.setNumThreads(args.threads)
 
     town = get_town(DEFAULT_TOWN)
-    start = time.process_time()
-    raster = rasterize(town.network, sidewalk_width=town.sidewalk_width)
-    raster_ms = 1e3 * (time.process_time() - start)
+    with harness.Stopwatch() as watch:
+        raster = rasterize(town.network, sidewalk_width=town.sidewalk_width)
+    raster_ms = watch.cpu_ms
     coloured_raster(raster)
     sensors = {name: SENSORS.build(cfg) for name, cfg in SENSOR_CONFIGS.items()}
     rows = []
@@ -135,15 +127,12 @@ def main() -> None:
         "rasterize_ms": round(raster_ms, 1),
         "sensors": SENSOR_CONFIGS,
         "rows": rows,
-        "threads": 1,
+        "threads": args.threads,
         "load_average_1min": round(os.getloadavg()[0], 2),  # other processes sharing the CPU
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"python {platform.python_version()}, opencv {cv2.__version__}",
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "render_speed.json").write_text(json.dumps(result, indent=2))
-    (args.out / "render_speed.md").write_text(markdown(result))
-    print(markdown(result))
+    harness.write(args.out, "render_speed", result, markdown(result))
 
 
 def _cell(times: dict[str, float]) -> str:
@@ -165,13 +154,15 @@ def markdown(result: dict) -> str:
         "",
         "Each cell: median CPU ms per frame / median wall ms (best wall ms).",
         "",
-        "| agents | placed within | front camera 320x180 | bev 128x128 |",
-        "|---|---|---|---|",
     ]
-    for row in result["rows"]:
-        where = "town" if row["placed_within_m"] is None else f"{row['placed_within_m']:.0f} m"
-        cam, bev = row["front_camera"], row["bev"]
-        lines.append(f"| {row['agents']} | {where} | {_cell(cam)} | {_cell(bev)} |")
+    lines += harness.table(
+        ("agents", "placed within", "front camera 320x180", "bev 128x128"),
+        [
+            (row["agents"], "town" if row["placed_within_m"] is None else f"{row['placed_within_m']:.0f} m",
+             _cell(row["front_camera"]), _cell(row["bev"]))
+            for row in result["rows"]
+        ],
+    )  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

@@ -18,16 +18,14 @@ For each NPC count (10, 30, 60, 120, 250; +140 pedestrians) it measures, on one 
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import platform
 import time
-from pathlib import Path
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, before numpy loads
 
+import harness
 import numpy as np
 
 from mtlfd.sim.config import DEFAULT_TOWN, SimConfig, get_town
@@ -35,7 +33,6 @@ from mtlfd.sim.rollout import Demonstrator
 from mtlfd.sim.world import World
 
 COUNTS = (10, 30, 60, 120, 250)
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def _config(n: int, render: bool) -> dict:
@@ -90,12 +87,10 @@ def stock_steps_per_s(n: int, steps: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--quick", action="store_true", help="fewer steps per measurement")
     args = parser.parse_args()
-    import torch  # only to pin the thread count the way the other benchmarks do
-
-    torch.set_num_threads(1)
+    harness.set_threads(args.threads)
     scale = 0.3 if args.quick else 1.0
     rows = []
     for n in COUNTS:
@@ -110,25 +105,19 @@ def main() -> None:
         row["speedup_vs_stock"] = row["world_steps_per_s"] / row["stock_steps_per_s"]
         rows.append(row)
         print(json.dumps({k: round(v, 1) if isinstance(v, float) else v for k, v in row.items()}), flush=True)
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "machine": platform.processor() or platform.machine(),
-        "python": platform.python_version(),
-        "threads": 1,
-    }
-    (RESULTS / "sim_speed.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
-    lines = [
-        "| NPCs (+140 peds) | world steps/s | frames/s, labels only | frames/s, with cameras "
-        "| stock highway-env steps/s | speed-up |",
-        "|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['npcs']} | {r['world_steps_per_s']:.0f} | {r['frames_per_s_labels']:.0f} | "
-            f"{r['frames_per_s_cameras']:.1f} | {r['stock_steps_per_s']:.1f} | {r['speedup_vs_stock']:.0f}x |"
-        )
-    (RESULTS / "sim_speed.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    header = ("NPCs (+140 peds)", "world steps/s", "frames/s, labels only", "frames/s, with cameras",
+              "stock highway-env steps/s", "speed-up")  # fmt: skip
+    lines = harness.table(
+        header,
+        [
+            (r["npcs"], f"{r['world_steps_per_s']:.0f}", f"{r['frames_per_s_labels']:.0f}",
+             f"{r['frames_per_s_cameras']:.1f}", f"{r['stock_steps_per_s']:.1f}",
+             f"{r['speedup_vs_stock']:.0f}x")
+            for r in rows
+        ],
+        align=["---:"] * len(header),
+    )  # fmt: skip
+    harness.write(args.out, "sim_speed", {"meta": harness.machine(threads=args.threads), "rows": rows}, lines)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ in process CPU time (what the step costs, robust to the other jobs on a shared m
     .venv/bin/python benchmarks/train_step.py --encoders small_cnn --precisions fp32 --rounds 3
 
 On this CPU resnet50 runs on a smaller frame (``--resnet-size``, default 72x128) to keep a round
-short; small_cnn runs at the paper's 180x320. Writes ``benchmarks/results/train_step.{json,md}``.
+short; small_cnn runs at the paper's 180x320. Writes ``<--out>/<--name>.{json,md}`` (default
+``benchmarks/results/train_step.{json,md}``).
 """
 
 from __future__ import annotations
@@ -21,18 +22,17 @@ import json
 import platform
 import statistics
 import time
-from pathlib import Path
 from typing import Any
 
+import harness
 import lightning.pytorch as pl
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from mtlfd import names
 from mtlfd.training.losses import mtlfd_loss
 from mtlfd.training.module import MTLfDModule
 from mtlfd.training.train import load_components
-
-RESULTS = Path(__file__).parent / "results"
 
 
 class _SameBatch(Dataset):
@@ -56,9 +56,9 @@ def make_batch(size: int, history: int, height: int, width: int) -> dict[str, to
         "speed": torch.rand(size, generator=g) * 10,
         "command": torch.randint(0, 4, (size,), generator=g),
         "controls": torch.rand(size, 3, generator=g),
-        "affordances": torch.rand(size, 13, generator=g) * 20,
-        "affordance_mask": torch.rand(size, 13, generator=g) > 0.3,
-        "primitives": (torch.rand(size, 8, generator=g) > 0.5).float(),
+        "affordances": torch.rand(size, len(names.AFFORDANCES), generator=g) * 20,
+        "affordance_mask": torch.rand(size, len(names.AFFORDANCES), generator=g) > 0.3,
+        "primitives": (torch.rand(size, len(names.PRIMITIVES), generator=g) > 0.5).float(),
     }
 
 
@@ -137,11 +137,13 @@ def measure(encoder: str, precision: str, size: tuple[int, int], args: argparse.
     module = MTLfDModule(model, {"type": "full"}, {"_target_": "torch.optim.Adam", "lr": 3e-4})
     loader = DataLoader(_SameBatch(make_batch(args.batch, 6, *size), args.steps), batch_size=None)
     pl_precision = "bf16-mixed" if precision == "bf16" else "32-true"
-    times: dict[str, list[tuple[float, float]]] = {"hand": [], "lightning": []}
-    rounds = {"hand": hand_round, "lightning": lightning_round}
-    for i in range(args.rounds):
-        for name in ("hand", "lightning") if i % 2 == 0 else ("lightning", "hand"):
-            times[name].append(rounds[name](module, loader, args.steps, args.warmup, pl_precision))
+    rounds = {
+        name: (lambda _, fn=fn: fn(module, loader, args.steps, args.warmup, pl_precision))
+        for name, fn in (("hand", hand_round), ("lightning", lightning_round))
+    }
+    timed = harness.interleaved(rounds, args.rounds, alternate=True)
+    # each round returns its own per-step (wall, CPU) seconds, clocked after its warm-up steps
+    times: dict[str, list[tuple[float, float]]] = {name: t.outputs for name, t in timed.items()}
     row: dict[str, Any] = {
         "encoder": encoder,
         "precision": precision,
@@ -161,7 +163,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--encoders", nargs="+", default=["small_cnn", "resnet50"])
     parser.add_argument("--precisions", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
     parser.add_argument("--size", type=_size, default=(180, 320), help="frame HxW for small encoders")
@@ -170,10 +172,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--rounds", type=int, default=4)
-    parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--out", default="train_step")
+    parser.add_argument("--name", default="train_step", help="results file stem (default: %(default)s)")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    harness.set_threads(args.threads)
     load_components()
     rows = []
     for encoder in args.encoders:
@@ -181,34 +182,33 @@ def main() -> None:
         for precision in args.precisions:
             rows.append(measure(encoder, precision, size, args))
             print(json.dumps({k: v for k, v in rows[-1].items() if k != "rounds_ms"}), flush=True)
-    meta = {
-        "device": platform.processor() or platform.machine(),
-        "threads": args.threads,
-        "torch": torch.__version__,
-        "lightning": pl.__version__,
-        "steps": args.steps,
-        "warmup": args.warmup,
-        "rounds": args.rounds,
-    }
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"{args.out}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    meta = harness.machine(
+        device=platform.processor() or platform.machine(),
+        threads=args.threads,
+        torch=torch.__version__,
+        lightning=pl.__version__,
+        steps=args.steps,
+        warmup=args.warmup,
+        rounds=args.rounds,
+    )
     lines = [
         f"Training step, Lightning vs hand-written loop, CPU ({meta['device']}), {args.threads} thread(s), "
         f"median over {args.rounds} alternating rounds of {args.steps - args.warmup} timed steps, ms/step. "
         "CPU = process CPU time (robust to other load on this shared machine); wall = elapsed.",
         "",
-        "| encoder | precision | batch input | hand CPU | Lightning CPU | ratio CPU | hand wall "
-        "| Lightning wall | ratio wall |",
-        "|---|---|---|---|---|---|---|---|---|",
     ]
-    lines += [
-        f"| {r['encoder']} | {r['precision']} | {r['input']} | {r['hand_cpu_ms']:.1f} | "
-        f"{r['lightning_cpu_ms']:.1f} | {r['ratio_cpu']:.3f} | {r['hand_wall_ms']:.1f} | "
-        f"{r['lightning_wall_ms']:.1f} | {r['ratio_wall']:.3f} |"
-        for r in rows
-    ]
-    (RESULTS / f"{args.out}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    header = ("encoder", "precision", "batch input", "hand CPU", "Lightning CPU", "ratio CPU", "hand wall",
+              "Lightning wall", "ratio wall")  # fmt: skip
+    lines += harness.table(
+        header,
+        [
+            (r["encoder"], r["precision"], r["input"], f"{r['hand_cpu_ms']:.1f}",
+             f"{r['lightning_cpu_ms']:.1f}", f"{r['ratio_cpu']:.3f}", f"{r['hand_wall_ms']:.1f}",
+             f"{r['lightning_wall_ms']:.1f}", f"{r['ratio_wall']:.3f}")
+            for r in rows
+        ],
+    )  # fmt: skip
+    harness.write(args.out, args.name, {"meta": meta, "rows": rows}, lines)
 
 
 if __name__ == "__main__":
