@@ -215,8 +215,10 @@ def test_bad_input_is_one_sentence_before_any_work(
 
 def test_a_start_checkpoint_with_another_camera_is_refused(tmp_path: Path) -> None:
     import lightning.pytorch as pl
+    import torch
 
-    from mtlfd.cli.dagger import check_start_camera
+    from mtlfd.cli.dagger import check_start_checkpoint
+    from mtlfd.data.schema import SCHEMA_VERSION
     from mtlfd.eval.policy import CheckpointError
     from mtlfd.training.module import MTLfDModule
 
@@ -227,6 +229,11 @@ def test_a_start_checkpoint_with_another_camera_is_refused(tmp_path: Path) -> No
     trainer.strategy.connect(MTLfDModule(model=model, loss={"type": "full"}, data_spec=spec))
     path = tmp_path / "start.ckpt"
     trainer.save_checkpoint(path)
-    check_start_camera(str(path), {"width": 64, "height": 36, "fov_deg": 100.0})  # its own camera: fine
-    with pytest.raises(CheckpointError, match="trained with camera width=64 but the rollouts record"):
-        check_start_camera(str(path), {"width": 128, "height": 72, "fov_deg": 100.0})
+    check_start_checkpoint(str(path), {"width": 64, "height": 36, "fov_deg": 100.0})  # its own camera: fine
+    with pytest.raises(CheckpointError, match="trained on 64x36 frames, not the 128x72 of the rollouts"):
+        check_start_checkpoint(str(path), {"width": 128, "height": 72, "fov_deg": 100.0})
+    ckpt = torch.load(path, weights_only=True)
+    ckpt["hyper_parameters"]["data_spec"]["schema_version"] = SCHEMA_VERSION - 1  # an older dataset's policy
+    torch.save(ckpt, path)
+    with pytest.raises(CheckpointError, match=f"schema v{SCHEMA_VERSION - 1}, not the v{SCHEMA_VERSION} of"):
+        check_start_checkpoint(str(path), {"width": 64, "height": 36, "fov_deg": 100.0})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import lightning.pytorch as pl
 import numpy as np
@@ -112,7 +113,7 @@ def test_export_matches_the_checkpoint_on_recorded_windows(
 @pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
 def test_from_export_drives_like_the_checkpoint(fmt: str, checkpoint: Path, exports: dict) -> None:
     reference, exported = Policy.from_checkpoint(checkpoint), Policy.from_export(exports[fmt])
-    assert (exported.history, exported.frame_size) == (T, (H, W))
+    assert (exported.history, exported.data_spec.height, exported.data_spec.width) == (T, H, W)
     rng = np.random.default_rng(0)
     for step in range(T + 2):  # past a full window: the rolling history must match too
         obs = {"rgb": rng.integers(0, 256, (H, W, 3), np.uint8), "speed": [3.0 + step], "command": step % 4}
@@ -138,15 +139,21 @@ def test_spec_names_the_camera_the_names_and_the_check(exports: dict, checkpoint
     assert spec["versions"]["torch"] == torch.__version__
     # mtlfd-evaluate reads the training camera from the spec like from a checkpoint
     spec = training_data_spec(PolicySpec("export", export=str(exports["onnx"])))
-    assert (spec["height"], spec["width"], spec["camera"]["fov_deg"]) == (H, W, 100.0)
+    assert (spec.height, spec.width, spec.fov_deg) == (H, W, 100.0)
 
 
 def test_camera_of_another_size_is_one_sentence(exports: dict) -> None:
     policy = Policy.from_export(exports["onnx"])
-    with pytest.raises(CheckpointError, match=r"trained on 64x36 frames but the env camera renders 320x180"):
-        policy.check_frame_shape((180, 320, 3))
-    with pytest.raises(ExportError, match=r"takes uint8 frames \(B, 6, 36, 64, 3\), got uint8 \(1, 6, 180"):
-        policy.model.run(np.zeros((1, T, 180, 320, 3), np.uint8), np.zeros(1), np.zeros(1))
+    env = SimpleNamespace(observation_space={"rgb": SimpleNamespace(shape=(180, 320, 3))}, unwrapped=None)
+    with pytest.raises(CheckpointError, match=r"trained on 64x36 frames, not the 320x180 of the env camera"):
+        policy.check_env(env)
+    run = policy.model.run
+    with pytest.raises(ExportError, match=r"64x36 frames, not the 320x180 of the input frames \(1, 6, 180"):
+        run(np.zeros((1, T, 180, 320, 3), np.uint8), np.zeros(1), np.zeros(1))
+    with pytest.raises(ExportError, match=r"windows of 6 frames, not the 2 of the input frames \(1, 2, 36"):
+        run(np.zeros((1, 2, H, W, 3), np.uint8), np.zeros(1), np.zeros(1))
+    with pytest.raises(ExportError, match=r"takes uint8 frames \(B, 6, 36, 64, 3\), got float32 \(1, 6, 36"):
+        run(np.zeros((1, T, H, W, 3), np.float32), np.zeros(1), np.zeros(1))
 
 
 def test_bad_export_requests_fail_before_any_work(checkpoint: Path, tmp_path: Path) -> None:
@@ -155,7 +162,8 @@ def test_bad_export_requests_fail_before_any_work(checkpoint: Path, tmp_path: Pa
     ckpt = torch.load(checkpoint, weights_only=True)
     ckpt["hyper_parameters"]["model"]["fusion"]["type"] = "my_plugin_fusion"
     torch.save(ckpt, tmp_path / "plugin.ckpt")
-    with pytest.raises(CheckpointError, match=r"unknown fusion 'my_plugin_fusion'; valid names: .*plugin"):
+    said = r"unknown fusion 'my_plugin_fusion'; valid names: .*plugin.*in a folder of MTLFD_PLUGIN_DIRS"
+    with pytest.raises(CheckpointError, match=said):
         export({"checkpoint": str(tmp_path / "plugin.ckpt"), "format": "onnx"})
     assert not (tmp_path / "export").exists()
     with pytest.raises(ExportError, match="does not exist; make one with mtlfd-export"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import lightning.pytorch as pl
 import numpy as np
@@ -87,8 +88,9 @@ def test_errors_are_one_sentence(checkpoint: Path, tmp_path: Path) -> None:
     (tmp_path / "junk.ckpt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="cannot be read"):
         Policy.from_checkpoint(tmp_path / "junk.ckpt")
-    with pytest.raises(CheckpointError, match=r"trained on 64x36 frames but the env camera renders 320x180"):
-        Policy.from_checkpoint(checkpoint).check_frame_shape((180, 320, 3))
+    env = SimpleNamespace(observation_space={"rgb": SimpleNamespace(shape=(180, 320, 3))}, unwrapped=None)
+    with pytest.raises(CheckpointError, match=r"trained on 64x36 frames, not the 320x180 of the env camera"):
+        Policy.from_checkpoint(checkpoint).check_env(env)
     # weights of one encoder under the hparams of another: caught when loading, not at the first step
     ckpt = torch.load(checkpoint, weights_only=True)
     ckpt["hyper_parameters"]["model"]["encoder"] = {"type": "resnet18"}
@@ -116,3 +118,20 @@ def test_history_mismatch_is_one_sentence(checkpoint: Path, tmp_path: Path) -> N
     torch.save(ckpt, tmp_path / "channels.ckpt")
     with pytest.raises(CheckpointError, match="in_channels=15 does not match history=3"):
         Policy.from_checkpoint(tmp_path / "channels.ckpt")
+
+
+def test_a_checkpoint_of_the_paper_s_13_columns_is_refused_in_one_sentence(
+    checkpoint: Path, tmp_path: Path
+) -> None:
+    from mtlfd.names import AFFORDANCES, PAPER_AFFORDANCES
+
+    ckpt = torch.load(checkpoint, weights_only=True)
+    ckpt["hyper_parameters"]["data_spec"]["affordances"] = list(PAPER_AFFORDANCES)
+    torch.save(ckpt, tmp_path / "v2.ckpt")
+    said = rf"v2.ckpt was trained on 13 affordances, not the {len(AFFORDANCES)} of this mtlfd's networks "
+    with pytest.raises(CheckpointError, match=said + r"\(column 13: nothing against light_red\); retrain"):
+        Policy.from_checkpoint(tmp_path / "v2.ckpt")
+    ckpt["hyper_parameters"]["data_spec"]["schema_version"] = 2
+    torch.save(ckpt, tmp_path / "v2.ckpt")
+    with pytest.raises(CheckpointError, match=r"trained on dataset schema v2, not the v3 of this mtlfd's"):
+        Policy.from_checkpoint(tmp_path / "v2.ckpt")

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from mtlfd import names
 from mtlfd.eval.evaluate import training_data_spec, with_training_camera
 from mtlfd.eval.policy import CheckpointError
 from mtlfd.eval.runner import PolicySpec, run_suite, write_results
@@ -28,6 +29,8 @@ H, W = 36, 64
 SIM = {"town": dict(DEFAULT_TOWN), "max_time_s": 1000.0}
 TOWNS = {"train": {}}
 TRAFFIC = {"empty": {"n_vehicles": 0, "n_pedestrians": 0}, "regular": {"n_vehicles": 20, "n_pedestrians": 20}}
+
+N_AFF = len(names.AFFORDANCES)
 
 
 def _suite(sim: dict | None = None, cells=(("straight", "empty"),)):
@@ -106,7 +109,7 @@ def test_scores_do_not_depend_on_the_worker_processes(small_camera_ckpt: Path) -
 
 def test_incompatible_camera_fails_before_any_episode(small_camera_ckpt: Path) -> None:
     spec = PolicySpec("checkpoint", str(small_camera_ckpt))
-    with pytest.raises(CheckpointError, match="trained on 64x36 frames but the env camera renders 320x180"):
+    with pytest.raises(CheckpointError, match="trained on 64x36 frames, not the 320x180 of the env camera"):
         preflight(spec, _suite())
     with pytest.raises(CheckpointError, match="does not exist"):
         preflight(PolicySpec("checkpoint", "nope.ckpt"), _suite())
@@ -167,7 +170,7 @@ def test_entering_a_junction_on_red_is_an_infraction() -> None:
         return {
             "privileged": {"ego_pose": np.array([x, 0.0, 0.0, 5.0]), "lane": lane},
             "events": {"collision": "", "offroad": False, "goal": False},
-            "affordances": np.zeros(13),
+            "affordances": np.zeros(N_AFF),
             "route_completion": 0.1,
         }
 
@@ -188,3 +191,11 @@ def test_evaluation_drives_with_the_camera_the_checkpoint_was_trained_on(small_c
     rgb = with_training_camera(sim, spec)["sensors"]["rgb"]
     assert (rgb["width"], rgb["height"], rgb["fov_deg"], rgb["type"]) == (W, H, 100.0, "front_camera")
     assert sim["sensors"]["rgb"]["width"] == 320  # the caller's config is not modified
+
+
+def test_results_name_the_expert_type_that_drove() -> None:
+    from mtlfd.eval.runner import PolicySpec
+
+    assert PolicySpec("expert").label == "expert"
+    assert PolicySpec("expert", expert={"type": "rule_based", "version": 6}).label == "expert"
+    assert PolicySpec("expert", expert={"type": "cautious"}).label == "expert (cautious)"

@@ -10,6 +10,7 @@ See :mod:`mtlfd.dagger.loop` for what each iteration does and what lands in the 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -44,26 +45,27 @@ def preflight(cfg: DictConfig) -> None:
             if len(SUITES.build(composed["suite"], sim=composed["sim"])) == 0:
                 raise ValueError(f"dagger.select.suites.{name} has no episodes")
     if settings.start:
-        check_start_camera(settings.start, sim["sensors"]["rgb"])
+        check_start_checkpoint(settings.start, sim["sensors"]["rgb"])
 
 
-def check_start_camera(checkpoint: str, camera: Mapping[str, Any]) -> None:
-    """A start checkpoint must have been trained on the camera the rollouts record (size, FOV).
+def check_start_checkpoint(checkpoint: str, camera: Mapping[str, Any]) -> None:
+    """A start checkpoint must have been trained on what the rollouts record: the camera
+    ``sim.sensors.rgb`` (size, FOV), this dataset schema and its affordance columns, since training
+    continues from it on the aggregate.
 
     Raises:
-        CheckpointError: an unreadable checkpoint, or another camera than ``sim.sensors.rgb``.
+        CheckpointError: an unreadable checkpoint, or the first mismatch in one sentence.
     """
+    from mtlfd.data.schema import SCHEMA_VERSION
+    from mtlfd.data.spec import DataSpec
     from mtlfd.eval.policy import CheckpointError, load_checkpoint
+    from mtlfd.names import AFFORDANCES
 
-    spec = load_checkpoint(checkpoint)["hyper_parameters"].get("data_spec") or {}
-    trained = {"width": spec.get("width"), "height": spec.get("height"),
-               "fov_deg": (spec.get("camera") or {}).get("fov_deg")}  # fmt: skip
-    for key, value in trained.items():
-        if value is not None and key in camera and float(camera[key]) != float(value):
-            raise CheckpointError(
-                f"dagger.start={checkpoint} was trained with camera {key}={value} but the rollouts record "
-                f"sim.sensors.rgb.{key}={camera[key]}; set the sim camera to the checkpoint's"
-            )
+    trained = DataSpec.from_dict(load_checkpoint(checkpoint)["hyper_parameters"].get("data_spec"))
+    recorded = replace(DataSpec.from_camera(camera), affordances=AFFORDANCES, schema_version=SCHEMA_VERSION)
+    problem = trained.mismatch(recorded, f"dagger.start={checkpoint}", "the rollouts")
+    if problem:
+        raise CheckpointError(f"{problem} (they record sim.sensors.rgb in this mtlfd's dataset schema)")
 
 
 def shipped_row(rows: list[dict[str, Any]]) -> dict[str, Any]:

@@ -17,14 +17,9 @@ from torch.utils.data import DataLoader, WeightedRandomSampler
 
 from mtlfd.data.augment import BatchAugment
 from mtlfd.data.sampling import check_sampling, window_weights
+from mtlfd.data.spec import DataSpec
 from mtlfd.data.store import read_card
 from mtlfd.data.windows import WindowDataset, collate_batch, load_windows
-
-
-def camera_config(card: Mapping[str, Any]) -> dict[str, Any]:
-    """The front-camera config recorded in a dataset card (``sim.sensors.rgb``, resolved at generation)."""
-    sensors = (card.get("sim") or {}).get("sensors") or {}
-    return dict(sensors.get("rgb") or {})
 
 
 def frames_to_float(frames: torch.Tensor) -> torch.Tensor:
@@ -89,7 +84,6 @@ class DemoDataModule(L.LightningDataModule):
             read_card(self.val_path)
         self.train_set: WindowDataset | None = None
         self.val_set: WindowDataset | None = None
-        self._image_shape: tuple[int, int] | None = None
 
     @classmethod
     def from_cfg(cls, cfg: Mapping[str, Any]) -> DemoDataModule:
@@ -102,23 +96,18 @@ class DemoDataModule(L.LightningDataModule):
         if self.train_set is not None:
             return
         if self.val_path is None:
-            self.train_set, self.val_set, store = load_windows(
+            self.train_set, self.val_set, _ = load_windows(
                 self.path, self.history, self.val_fraction, self.memory_budget_gb
             )
         else:
-            self.train_set, _, store = load_windows(self.path, self.history, 0.0, self.memory_budget_gb)
+            self.train_set = load_windows(self.path, self.history, 0.0, self.memory_budget_gb)[0]
             self.val_set = load_windows(self.val_path, self.history, 0.0, self.memory_budget_gb)[0]
-        self._image_shape = store.image_shape()
 
     @property
     def data_spec(self) -> dict[str, Any]:
-        """``history``, ``height``, ``width`` and the camera config, stored in checkpoints for the Policy."""
-        if self._image_shape is None:
-            from mtlfd.data.store import DemoStore
-
-            self._image_shape = DemoStore(self.path).image_shape()
-        height, width = self._image_shape
-        return {"history": self.history, "height": height, "width": width, "camera": camera_config(self.card)}
+        """What a policy trained on this data has seen (:class:`~mtlfd.data.spec.DataSpec`: history,
+        frame size, camera, affordance columns, schema version), as plain values for the checkpoint."""
+        return DataSpec.from_dataset(self.path, self.history).to_dict()
 
     def _loader(self, dataset: WindowDataset | None, train: bool) -> DataLoader:
         if dataset is None:

@@ -144,16 +144,14 @@ def build_spec(policy: Policy, model: DeployableNet, fmt: str, checkpoint: Path)
     """The spec.json of an export: everything a consumer needs besides the model file."""
     import mtlfd
 
-    height, width = (int(v) for v in policy.frame_size)
-    history = policy.history
+    trained = policy.data_spec
+    height, width, history = trained.height, trained.width, trained.history
     return {
         "spec_version": SPEC_VERSION,
         "format": fmt,
         "model_file": FORMATS[fmt],
-        "history": history,
-        "height": height,
-        "width": width,
-        "camera": {**policy.camera, "width": width, "height": height},
+        **trained.to_dict(),  # history, height, width, camera, affordances, schema_version
+        "camera": {**trained.camera, "width": width, "height": height},
         "inputs": {
             "frames": {
                 "shape": ["batch", history, height, width, 3],
@@ -202,11 +200,12 @@ def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, fmt: str = "o
     check_format(fmt)
     checkpoint = Path(checkpoint)
     policy = Policy.from_checkpoint(checkpoint)
-    if None in policy.frame_size:
+    trained = policy.data_spec
+    if trained.height is None or trained.width is None:
         raise CheckpointError(
             f"checkpoint {checkpoint} has no data_spec height/width, so the export cannot fix its camera"
         )
-    example = example_inputs(policy.history, *(int(v) for v in policy.frame_size))
+    example = example_inputs(policy.history, trained.height, trained.width)
     with torch.no_grad():
         sample = policy.net(example[0].permute(0, 1, 4, 2, 3).float() / 255, *example[1:])
     expected = {k: v.numpy() for k, v in flat_outputs(sample).items()}

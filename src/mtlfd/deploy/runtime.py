@@ -17,13 +17,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from mtlfd.data.spec import DataSpec
 from mtlfd.eval.policy import CheckpointError, Policy
 from mtlfd.registries import POLICY_RUNTIMES
 
 #: The inputs of every exported graph, in call order.
 INPUTS: tuple[str, ...] = ("frames", "speed", "command")
-#: The spec.json keys that say what the policy was trained on (a checkpoint's ``data_spec`` keys).
-DATA_SPEC_KEYS: tuple[str, ...] = ("history", "height", "width", "camera")
 
 
 class ExportError(CheckpointError):
@@ -100,6 +99,8 @@ class ExportedModel:
         if not model_file.is_file():
             raise ExportError(f"export {spec_file.parent} lacks its model file {model_file.name}")
         self.name = str(spec_file.parent)
+        #: What the exported network was trained on (the spec's ``data_spec`` fields).
+        self.data_spec = DataSpec.from_dict(self.spec)
         self.format = fmt
         self.outputs: list[str] = list(self.spec["outputs"])
         self.device = torch.device(device)
@@ -128,23 +129,22 @@ class ExportedModel:
         """Frames per input window."""
         return int(self.spec["history"])
 
-    @property
-    def data_spec(self) -> dict[str, Any]:
-        """``history``, ``height``, ``width``, ``camera``: the same keys as a checkpoint's ``data_spec``."""
-        return {k: self.spec[k] for k in DATA_SPEC_KEYS}
-
     def check_inputs(self, frames: np.ndarray) -> None:
         """Checks one window batch against the exported layout.
 
         Raises:
             ExportError: naming the expected and the given shape or dtype.
         """
-        expected = (self.history, int(self.spec["height"]), int(self.spec["width"]), 3)
-        if frames.dtype != np.uint8 or frames.ndim != 5 or tuple(frames.shape[1:]) != expected:
+        trained = self.data_spec
+        if frames.dtype != np.uint8 or frames.ndim != 5 or frames.shape[-1] != 3:
+            layout = f"(B, {trained.history}, {trained.height}, {trained.width}, 3)"
             raise ExportError(
-                f"{self.name} takes uint8 frames (B, {', '.join(map(str, expected))}), "
-                f"got {frames.dtype} {tuple(frames.shape)}"
+                f"{self.name} takes uint8 frames {layout}, got {frames.dtype} {tuple(frames.shape)}"
             )
+        given = DataSpec(history=frames.shape[1], height=frames.shape[2], width=frames.shape[3])
+        problem = trained.mismatch(given, self.name, f"the input frames {tuple(frames.shape)}")
+        if problem:
+            raise ExportError(problem)
 
     def run(self, frames: np.ndarray, speed: np.ndarray, command: np.ndarray) -> dict[str, np.ndarray]:
         """One forward pass.
@@ -193,15 +193,13 @@ class ExportedPolicy(Policy):
         return cls(ExportedModel(path, device=device))
 
     @staticmethod
-    def read_data_spec(path: str | Path) -> dict[str, Any]:
-        """What the artifact was trained on (``history``, ``height``, ``width``, ``camera``, as a
-        checkpoint's ``data_spec``), read from its spec.json without loading the model.
+    def read_data_spec(path: str | Path) -> DataSpec:
+        """What the artifact was trained on, read from its spec.json without loading the model.
 
         Raises:
             ExportError: a missing or unreadable spec.json.
         """
-        spec = read_spec(path)[1]
-        return {k: spec[k] for k in DATA_SPEC_KEYS if k in spec}
+        return DataSpec.from_dict(read_spec(path)[1])
 
     def __init__(self, model: ExportedModel) -> None:
         self.model = model

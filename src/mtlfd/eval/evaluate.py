@@ -20,6 +20,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
+from mtlfd.data.spec import DataSpec
 from mtlfd.plain import to_plain
 
 #: The keys evaluation reads (the rest, e.g. ``paths`` and ``hydra``, is never resolved here).
@@ -58,21 +59,21 @@ def policy_spec(cfg: Mapping[str, Any]) -> Any:
         raise ValueError(
             f"policy must be 'expert' or set checkpoint=PATH / export=PATH, got policy={cfg['policy']!r}"
         )
-    return PolicySpec("expert", expert=cfg.get("expert"))
+    # the sim config's expert when none is named, so the results name the expert that drove
+    return PolicySpec("expert", expert=cfg.get("expert") or (cfg.get("sim") or {}).get("expert"))
 
 
-def training_data_spec(policy: Any) -> dict[str, Any]:
-    """The ``data_spec`` (history, height, width, camera) a checkpoint or export :class:`PolicySpec`
-    was trained with, read without building the network."""
+def training_data_spec(policy: Any) -> DataSpec:
+    """What a checkpoint or export :class:`~mtlfd.eval.runner.PolicySpec` was trained on (history,
+    frame size, camera, labels), read without building the network."""
     from mtlfd.eval.policy import load_checkpoint, policy_runtime
 
     if policy.kind == "export":
         return policy_runtime("export").read_data_spec(policy.export)
+    return DataSpec.from_dict(load_checkpoint(policy.checkpoint)["hyper_parameters"].get("data_spec"))
 
-    return dict(load_checkpoint(policy.checkpoint)["hyper_parameters"].get("data_spec") or {})
 
-
-def with_training_camera(sim: Mapping[str, Any], spec: Mapping[str, Any]) -> dict[str, Any]:
+def with_training_camera(sim: Mapping[str, Any], spec: DataSpec) -> dict[str, Any]:
     """``sim`` with its front camera replaced by the one the policy's training data was recorded with.
 
     A policy only makes sense with the camera it learned from (size and field of view), so by default
@@ -81,10 +82,10 @@ def with_training_camera(sim: Mapping[str, Any], spec: Mapping[str, Any]) -> dic
 
     Args:
         sim: the sim config.
-        spec: the policy's ``data_spec`` (:func:`training_data_spec`).
+        spec: what the policy was trained on (:func:`training_data_spec`).
     """
-    camera = dict(spec.get("camera") or {})
-    camera.update({key: int(spec[key]) for key in ("width", "height") if key in spec})
+    camera = dict(spec.camera)
+    camera.update({k: v for k, v in (("width", spec.width), ("height", spec.height)) if v is not None})
     if not camera:
         return dict(sim)
     sensors = dict(sim.get("sensors") or {})

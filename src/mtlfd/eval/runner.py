@@ -72,10 +72,11 @@ class PolicySpec:
 
     @property
     def label(self) -> str:
-        """``expert``, the checkpoint path or the export folder (labels results), with the intervention."""
-        label = {"expert": "expert", "checkpoint": str(self.checkpoint), "export": str(self.export)}[
-            self.kind
-        ]
+        """``expert`` (``expert (cautious)`` for another expert type), the checkpoint path or the
+        export folder (labels results), with the intervention."""
+        expert_type = (self.expert or {}).get("type", "rule_based")
+        expert = "expert" if expert_type == "rule_based" else f"expert ({expert_type})"
+        label = {"expert": expert, "checkpoint": str(self.checkpoint), "export": str(self.export)}[self.kind]
         return label if self.intervention == "none" else f"{label} [intervention={self.intervention}]"
 
     def build(self) -> Any:
