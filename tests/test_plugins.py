@@ -219,3 +219,79 @@ def test_a_plugin_checkpoint_evaluates_in_two_worker_processes(tmp_path: Path) -
     assert evaluate.returncode == 0, evaluate.stderr[-3000:]
     results = json.loads((tmp_path / "eval" / "closed_loop.json").read_text())
     assert len(results["episodes"]) == 2
+
+
+class _NoObsDim(torch.nn.Module):
+    """A fusion that forgets the ``obs_dim`` and ``control_dim`` its contract asks for."""
+
+    def __init__(self, feature_dim: int, **_: object) -> None:
+        super().__init__()
+        self.lin = torch.nn.Linear(feature_dim, feature_dim)
+
+
+class _ReadsValues(torch.nn.Module):
+    """An encoder whose forward reads a tensor's value (``.item()``)."""
+
+    def __init__(self, in_channels: int, out_dim: int = 16) -> None:
+        super().__init__()
+        self.in_channels, self.out_dim = in_channels, out_dim
+        self.conv = torch.nn.Conv2d(in_channels, out_dim, 3)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.mean().item() > 2.0:
+            x = x / 2
+        return self.conv(x).mean(dim=(2, 3))
+
+
+@pytest.mark.parametrize(
+    ("kind", "said"),
+    [
+        ("fusion", r"^fusion 'no_obs_dim' \(test_plugins._NoObsDim\) has no attribute 'obs_dim', which the "
+         r"network reads; a fusion sets these attributes in __init__: obs_dim, control_dim"),
+        ("encoder", r"^encoder 'reads_values' reads a tensor's value at .*test_plugins.py:\d+ "
+         r"\(if x.mean\(\).item\(\) > 2.0:\), which a model component must not do"),
+    ],
+)  # fmt: skip
+def test_a_component_that_breaks_its_contract_is_one_sentence(kind: str, said: str) -> None:
+    from mtlfd.cli.train import check_model
+    from mtlfd.registries import ENCODERS
+
+    load_components()
+    model = {
+        "history": 2,
+        "encoder": {"type": "small_cnn"},
+        "fusion": {"type": "attention"},
+        "feature_dim": 16,
+    }
+    registry, name, factory = {
+        "fusion": (FUSIONS, "no_obs_dim", _NoObsDim),
+        "encoder": (ENCODERS, "reads_values", _ReadsValues),
+    }[kind]
+    registry.register(name, factory)
+    try:
+        with pytest.raises(ValueError, match=said):
+            check_model({**model, kind: {"type": name}}, {"sensors": {"rgb": {"width": 32, "height": 24}}})
+    finally:
+        registry.unregister(name)
+
+
+def test_two_plugin_folders_with_one_name_are_an_error(tmp_path: Path, monkeypatch) -> None:
+    for folder in ("a", "b"):
+        _plugin(tmp_path / folder, "twin", {"__init__.py": ""})
+    load_components()
+    monkeypatch.setenv("MTLFD_PLUGIN_DIRS", str(tmp_path / "a"))
+    try:
+        load_plugins()
+        load_plugins()  # the same folder found again: a no-op
+        monkeypatch.setenv("MTLFD_PLUGIN_DIRS", f"{tmp_path / 'a'}{os.pathsep}{tmp_path / 'b'}")
+        with pytest.raises(PluginError, match=r"^two plugins are named 'twin': .*a/twin/__init__.py and "
+                           r".*b/twin/__init__.py; rename one of them"):  # fmt: skip
+            load_plugins()
+    finally:
+        plugins._loaded.pop("twin", None)
+        sys.modules.pop("mtlfd_plugin_twin", None)
+
+
+def test_an_empty_registry_says_that_nothing_is_loaded_rather_than_listing_nothing() -> None:
+    with pytest.raises(RegistryError, match=r"^unknown fusion 'x'; no fusion is registered at all \(load"):
+        Registry("fusion").get("x")

@@ -1,4 +1,5 @@
-# A few short episodes with a small camera, for tests and `make quickstart` (use with sim=tiny).
+# A few short episodes, for tests and `make quickstart` (use with sim=tiny). The camera is the sim
+# config's (sim.sensors.rgb, 320x180 by default): set its width and height for a small one.
 defaults:
   - default
   - _self_

@@ -141,9 +141,11 @@ def check_option_file(file: Path, node: object, package: str | None = None) -> N
             f"rename the file to {key}.yaml or set type: {option}"
         )
     if key not in registry:
+        load_builtins()  # commands load plugins before built-ins: list (and accept) the built-ins too
+    if key not in registry:
         raise PluginError(
-            f"{file}: type '{key}' is not a registered {registry.kind}; register it in the plugin "
-            f"(valid names: {', '.join(registry.names())})"
+            f"{file}: type '{key}' is not a registered {registry.kind}: neither a plugin nor a built-in "
+            f"registers it; register it in the plugin ({registry.valid_names()})"
         )
 
 
@@ -156,24 +158,52 @@ def _register_module_configs(module: ModuleType, provider: str) -> None:
             store_plugin_configs(conf, provider)
 
 
+def _check_same_plugin(name: str, origin: str, module: str) -> None:
+    """Refuses a second plugin called ``name`` (at ``origin``, imported as ``module``) from elsewhere.
+
+    Loading the same plugin again is a no-op, but a second folder with the same package name (in
+    another ``MTLFD_PLUGIN_DIRS`` folder, say) would be skipped without a word while the user expects
+    its components, so it is an error naming both.
+
+    Raises:
+        PluginError: naming the plugin loaded first and the one that clashes with it.
+    """
+    loaded = _loaded[name]
+    same = loaded.__name__ == module
+    if same and origin.endswith("__init__.py"):  # a folder plugin: the same folder, found again
+        same = Path(loaded.__file__ or "").resolve() == Path(origin).resolve()
+    if same:
+        return
+    first = loaded.__file__ or loaded.__name__
+    raise PluginError(
+        f"two plugins are named '{name}': {first} and {origin}; rename one of them "
+        "(a plugin's name must be unique across plugins/, MTLFD_PLUGIN_DIRS and entry points)"
+    )
+
+
 def load_plugins() -> dict[str, ModuleType]:
     """Imports folder plugins and entry-point plugins once; returns them by name.
 
     Raises:
         PluginError: a plugin that fails to import (naming its file and line), registers a name
-            that is taken (a built-in's, say), or ships an option file whose name is not its key.
+            that is taken (a built-in's, say), ships an option file whose name is not its key, or
+            has the name of another plugin (two folders with one package name).
     """
     for folder in plugin_dirs():
         for path in sorted(p for p in folder.iterdir() if (p / "__init__.py").is_file()):
             if path.name in _loaded:
+                _check_same_plugin(path.name, str(path / "__init__.py"), f"mtlfd_plugin_{path.name}")
                 continue
-            _loaded[path.name] = _import_folder_plugin(path)
-            _register_module_configs(_loaded[path.name], provider=f"plugin:{path.name}")
+            module = _import_folder_plugin(path)
+            _register_module_configs(module, provider=f"plugin:{path.name}")
+            _loaded[path.name] = module  # only once it loaded whole: a failed plugin is not "loaded"
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in _loaded:
+            _check_same_plugin(ep.name, f"entry point '{ep.name} = {ep.value}'", ep.value.split(":")[0])
             continue
-        _loaded[ep.name] = _import_entry_point(ep)
-        _register_module_configs(_loaded[ep.name], provider=f"plugin:{ep.name}")
+        module = _import_entry_point(ep)
+        _register_module_configs(module, provider=f"plugin:{ep.name}")
+        _loaded[ep.name] = module
     return dict(_loaded)
 
 

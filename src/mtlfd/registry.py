@@ -71,7 +71,7 @@ class Registry(Generic[T]):
             RegistryError: naming the valid choices when ``name`` is unknown.
         """
         if name not in self._entries:
-            raise RegistryError(f"unknown {self.kind} '{name}'; valid names: {', '.join(self.names())}")
+            raise RegistryError(f"unknown {self.kind} '{name}'; {self.valid_names()}")
         return self._entries[name]
 
     def build(self, cfg: Mapping[str, Any] | str, **extra: Any) -> Any:
@@ -93,7 +93,7 @@ class Registry(Generic[T]):
             cfg = {"type": cfg}
         kwargs = {k: v for k, v in dict(cfg).items() if k != "type"}
         if "type" not in cfg:
-            raise RegistryError(f"{self.kind} config has no 'type'; valid names: {', '.join(self.names())}")
+            raise RegistryError(f"{self.kind} config has no 'type'; {self.valid_names()}")
         factory: Callable[..., Any] = self.get(cfg["type"])  # type: ignore[assignment]
         self._check_options(str(cfg["type"]), factory, kwargs)
         return factory, kwargs
@@ -118,6 +118,19 @@ class Registry(Generic[T]):
     def names(self) -> list[str]:
         """The registered names, sorted."""
         return sorted(self._entries)
+
+    def valid_names(self) -> str:
+        """``"valid names: a, b"`` for error messages, or a sentence saying that nothing is registered.
+
+        An empty registry means that nothing has imported the modules that fill it (the built-ins, a
+        plugin), and an empty list of valid names would not tell the user that.
+        """
+        if not self._entries:
+            return (
+                f"no {self.kind} is registered at all (load the built-ins and plugins first: "
+                "mtlfd.plugins.load_all())"
+            )
+        return f"valid names: {', '.join(self.names())}"
 
     def unregister(self, name: str) -> None:
         """Removes ``name`` (tests use it to restore global state)."""

@@ -65,8 +65,13 @@ def checking(section: str = "") -> Iterator[None]:
 
 def message(err: BaseException) -> str:
     """The exception's text on one line (Hydra's multi-line option lists joined with commas)."""
+    from mtlfd.cli.value_types import merge_error
+
     while type(err).__name__ == "InstantiationException" and err.__cause__ is not None:
         err = err.__cause__  # Hydra's "Error in call to target ..." wraps the real sentence
+    merged = merge_error(err)  # a list given for a mapping: name the key and what it takes
+    if merged:
+        return merged
     text = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
     parts: list[str] = []
     listing = False
@@ -140,7 +145,8 @@ def hydra_cli(
     Plugins are loaded first (their config options must be in the ConfigStore before Hydra composes;
     skipped for ``--help``, which stays fast) and again at the start of ``task`` in every job, so
     launcher workers (joblib, submitit) in fresh processes have the plugins' registry entries too
-    (loading twice is a no-op).
+    (loading twice is a no-op). Then every job's values are type-checked
+    (:mod:`mtlfd.cli.value_types`): a string where a number belongs is one sentence naming the key.
 
     Hydra is asked to re-raise (``HYDRA_FULL_ERROR=1`` for the call) instead of printing its own
     multi-line report, so its composition errors get the same one-line treatment; ``--debug`` is
@@ -148,6 +154,7 @@ def hydra_cli(
     """
     import hydra
 
+    from mtlfd.cli.value_types import check_job_values
     from mtlfd.paths import config_dir
     from mtlfd.plugins import load_plugins
 
@@ -159,6 +166,8 @@ def hydra_cli(
         state["composing"] = False
         try:
             load_plugins()
+            with checking():
+                check_job_values(config_name, cfg)  # wrong-typed values, before the task's own checks
             return task(cfg)
         except Exception as err:  # reported here, so Hydra does not log the job as a crash first
             if debug or not is_user_error(err):

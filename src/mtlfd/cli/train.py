@@ -11,6 +11,8 @@ from __future__ import annotations
 import contextlib
 import inspect
 import logging
+import re
+import traceback
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -74,20 +76,87 @@ def check_model(model: Mapping[str, Any], sim: Mapping[str, Any]) -> None:
     checked, then runs it on meta tensors of the camera's size to check the shapes."""
     import torch
 
+    from mtlfd.data.spec import DataSpec
     from mtlfd.models import build_network
 
     with torch.device("meta"):
         try:
             net = build_network(model)
+        except AttributeError as err:  # a component without an attribute its contract asks for
+            raise component_error(err, model) from err
         except RuntimeError as err:  # torch's word for an impossible layer (a negative width, say)
             raise ValueError(f"the network cannot be built from this config: {err}") from err
-        camera = (sim.get("sensors") or {}).get("rgb") or {}
-        frames = torch.zeros(
-            2, int(model["history"]), 3, int(camera.get("height", 36)), int(camera.get("width", 64))
-        )
+        camera = DataSpec.from_camera((sim.get("sensors") or {}).get("rgb") or {})
+        if camera.height is None or camera.width is None:
+            raise ValueError("sim.sensors.rgb needs a width and a height (px): the network is sized for them")
+        frames = torch.zeros(2, int(model["history"]), 3, camera.height, camera.width)
         # an operator without a meta kernel: the shapes are then checked by the first step instead
         with contextlib.suppress(NotImplementedError):
-            net(frames, torch.ones(2), torch.zeros(2, dtype=torch.long))
+            try:
+                net(frames, torch.ones(2), torch.zeros(2, dtype=torch.long))
+            except (AttributeError, RuntimeError) as err:
+                raise component_error(err, model) from err
+
+
+#: The attributes a model component must have, by kind (docs/plugins.md, "The contract of every
+#: extension point"); the network reads them to size the layers after the component.
+REQUIRED_ATTRIBUTES: dict[str, tuple[str, ...]] = {
+    "encoder": ("in_channels", "out_dim"),
+    "fusion": ("obs_dim", "control_dim"),
+    "head": (),
+}
+
+
+def _components(model: Mapping[str, Any]) -> dict[str, tuple[str, Any]]:
+    """``{label: (kind, factory)}`` of the network's registered components, e.g. ``"fusion 'film'"``."""
+    from mtlfd.registries import ENCODERS, FUSIONS, HEADS
+
+    nodes = [("encoder", ENCODERS, model.get("encoder"), ""), ("fusion", FUSIONS, model.get("fusion"), "")]
+    nodes += [
+        ("head", HEADS, node, f" (model.heads.{slot})") for slot, node in (model.get("heads") or {}).items()
+    ]
+    found = {}
+    for kind, registry, node, where in nodes:
+        key = node.get("type") if isinstance(node, Mapping) else node
+        if isinstance(key, str) and key in registry:
+            found[f"{kind} '{key}'{where}"] = (kind, registry.get(key))
+    return found
+
+
+def component_error(err: BaseException, model: Mapping[str, Any]) -> BaseException:
+    """One sentence for a model component that breaks its contract, else ``err`` itself (a bug).
+
+    Two breaks are recognised, both from the component's own code: a missing attribute that the
+    network reads (a fusion without ``obs_dim``), and reading a tensor's value in ``forward``
+    (``.item()``, a Python ``if`` on a tensor), which the meta-device preflight cannot do and which
+    would stall every step on a GPU.
+    """
+    components = _components(model)
+    missing = re.fullmatch(r"'(\w+)' object has no attribute '(\w+)'", str(err))
+    if isinstance(err, AttributeError) and missing:
+        for label, (kind, factory) in components.items():
+            if getattr(factory, "__name__", None) == missing[1]:
+                needs = ", ".join(REQUIRED_ATTRIBUTES[kind]) or "none"
+                return ValueError(
+                    f"{label} ({factory.__module__}.{missing[1]}) has no attribute '{missing[2]}', which "
+                    f"the network reads; a {kind} sets these attributes in __init__: {needs} "
+                    "(docs/plugins.md, the contract of every extension point)"
+                )
+    if isinstance(err, RuntimeError) and "meta" in str(err):
+        files = {}
+        for label, (_, factory) in components.items():
+            with contextlib.suppress(TypeError, OSError):
+                files.setdefault(str(Path(inspect.getsourcefile(factory) or "").resolve()), label)
+        for frame in reversed(traceback.extract_tb(err.__traceback__)):
+            label = files.get(str(Path(frame.filename).resolve()))
+            if label:
+                return ValueError(
+                    f"{label} reads a tensor's value at {frame.filename}:{frame.lineno} "
+                    f"({(frame.line or '').strip()}), which a model component must not do (no .item(), "
+                    "no Python if on a tensor): mtlfd-train checks the network on meta tensors, which "
+                    "hold no values"
+                )
+    return err
 
 
 def preflight(cfg: Any) -> dict[str, Any]:
