@@ -45,6 +45,8 @@ model:
   residual_dropout: 0.5  # control_input=both: dropout on that residual
   aux_detach: false  # stop-gradient where the network's own predictions enter the control path
   teacher_forcing: 0.0  # share of training samples whose control path reads noisy labels instead
+  labels: stop_go  # affordances trained and read by the controls: paper (Table 1's 13) | stop_go (+ 9)
+  aux_speed_input: true  # the auxiliary heads read the ego speed beside the observation feature
   heads:
     affordances: {type: mlp, hidden: [256], dropout: 0.0}
     presence: {type: mlp, hidden: [256], dropout: 0.0}  # is each affordance's object there (null: off)

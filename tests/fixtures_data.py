@@ -12,12 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mtlfd import names
 from mtlfd.data import store
 from mtlfd.data.schema import AGENT_COLUMNS, AGENT_SLOTS, ARRAYS
 
 #: The simulator settings of the real test dataset: the tiny town with a small camera.
 REAL_EPISODES = 3
 REAL_MAX_FRAMES = 40
+
+N_AFF = len(names.AFFORDANCES)
 
 
 def synthetic_episode(length: int, height: int = 18, width: int = 32, seed: int = 0) -> dict[str, np.ndarray]:
@@ -34,8 +37,8 @@ def synthetic_episode(length: int, height: int = 18, width: int = 32, seed: int 
         "controls": rng.uniform(0, 1, (length, 3)).astype(np.float32),
         "executed": rng.uniform(0, 1, (length, 3)).astype(np.float32),
         "noise": t % 5 == 0,
-        "affordances": rng.uniform(0, 50, (length, 13)).astype(np.float32),
-        "affordance_mask": rng.uniform(size=(length, 13)) > 0.5,
+        "affordances": rng.uniform(0, 50, (length, N_AFF)).astype(np.float32),
+        "affordance_mask": rng.uniform(size=(length, N_AFF)) > 0.5,
         "primitives": rng.uniform(size=(length, 8)) > 0.5,
         "ego_pose": rng.normal(size=(length, 4)).astype(np.float32),
         "lane_offset": np.zeros(length, np.float32),

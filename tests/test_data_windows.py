@@ -7,11 +7,15 @@ import pytest
 import torch
 from fixtures_data import make_synthetic_store
 
+from mtlfd import names
 from mtlfd.data.datamodule import DemoDataModule
+from mtlfd.data.schema import SCHEMA_VERSION
 from mtlfd.data.store import DatasetError
 from mtlfd.data.windows import load_windows, split_segments, window_ends
 
 LENGTHS = [30, 25, 40]  # frames per synthetic episode; frame t of an episode has pixel value t
+
+N_AFF = len(names.AFFORDANCES)
 
 
 @pytest.fixture
@@ -74,13 +78,14 @@ def test_batches_follow_the_contract(dataset):
         "speed": ((4,), torch.float32),
         "command": ((4,), torch.int64),
         "controls": ((4, 3), torch.float32),
-        "affordances": ((4, 13), torch.float32),
-        "affordance_mask": ((4, 13), torch.bool),
+        "affordances": ((4, N_AFF), torch.float32),
+        "affordance_mask": ((4, N_AFF), torch.bool),
         "primitives": ((4, 8), torch.float32),
     }
     for key, (shape, dtype) in expect.items():
         assert batch[key].shape == shape and batch[key].dtype == dtype, key
-    assert dm.data_spec == {"history": 6, "height": 18, "width": 32, "camera": {}}
+    labels = {"affordances": list(names.AFFORDANCES), "schema_version": SCHEMA_VERSION}
+    assert dm.data_spec == {"history": 6, "height": 18, "width": 32, "camera": {}, **labels}
 
 
 def test_augmentation_only_in_training(dataset):

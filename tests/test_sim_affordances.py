@@ -150,3 +150,119 @@ def test_stop_reason_names_what_the_camera_shows(world):
     world.traffic.lane[1], world.traffic.s[1] = world.route.lanes[0], 20.0
     world.refresh()
     assert STOP_REASONS[stop_reason(world)] == "vehicle"
+
+
+# ---- the stop-and-go labels ----------------------------------------------------------------------
+def _place_on_route_lane(w: World, index: int, s: float, speed: float = 5.0) -> None:
+    """The ego ``s`` metres along the route's lane ``index``, at ``speed``."""
+    lane = w.town.lanes[w.route.lanes[index]]
+    x, y = lane.position(s, 0.0)
+    w.ego = EgoState(float(x), float(y), float(lane.heading_at(s)), speed)
+    w.route_index = index
+    w.refresh()
+
+
+def _signalled_approach() -> tuple[World, int]:
+    """A 4x4 town of 80 m blocks whose route drives a signalled approach: (world, index of that road lane)."""
+    cfg = {**TINY, "town": {**TINY["town"], "nx": 4, "ny": 4, "remove_fraction": 0.0}}
+    for seed in range(50):
+        w = World(SimConfig.from_mapping(cfg), seed=seed)
+        town, lanes = w.town, w.route.lanes
+        for i in range(len(lanes) - 1):
+            feeds_signal = town.junctions[int(town.junction[lanes[i]])].signalled
+            if not town.is_connector[lanes[i]] and town.is_connector[lanes[i + 1]] and feeds_signal:
+                w.traffic.lane[1], w.traffic.s[1] = int(lanes[-1]), 1.0  # the NPC out of the way
+                w.peds.pos[:] = 1e4
+                return w, i
+    raise AssertionError("no 4x4 town with a signalled approach on its route")
+
+
+def _light(values: np.ndarray, mask: np.ndarray) -> dict[str, float] | None:
+    names_ = ("light_red", "light_yellow", "light_green", "light_arrow", "stop_line_distance")
+    return {n: float(values[IDX[n]]) for n in names_} if mask[IDX["light_red"]] else None
+
+
+def test_the_signal_for_the_routes_movement_and_its_stop_line():
+    from mtlfd.sim.state import GREEN, RED
+
+    w, i = _signalled_approach()
+    lane, movement = int(w.route.lanes[i]), int(w.route.lanes[i + 1])
+    length = float(w.town.length[lane])
+    _place_on_route_lane(w, i, length - 20.0)
+    w.lights[:] = RED
+    light = _light(*affordances(w))
+    assert light == {
+        "light_red": 1.0,
+        "light_yellow": 0.0,
+        "light_green": 0.0,
+        "light_arrow": 0.0,
+        "stop_line_distance": pytest.approx(20.0, abs=0.1),
+    }
+    w.lights[movement] = GREEN  # the route's turn is green while the ball (the lane's straight) is red
+    light = _light(*affordances(w))
+    assert light["light_green"] == 1.0 and light["light_red"] == 0.0
+    assert light["light_arrow"] == 1.0
+    w.lights[lane] = GREEN
+    assert _light(*affordances(w))["light_arrow"] == 0.0  # green ball: no arrow
+    _place_on_route_lane(w, i, max(length - 60.0, 0.0))
+    if length - 60.0 > 0:
+        assert _light(*affordances(w)) is None  # the stop line is beyond the cap
+    _place_on_route_lane(w, i + 1, 1.0)
+    assert _light(*affordances(w)) is None  # inside the junction: past the line
+
+
+def test_closing_speed_inverse_ttc_and_hazard_stop(world):
+    from mtlfd.sim.dynamics import LENGTH_M
+
+    _place_ego(world, 10.0)  # at 5 m/s
+    world.traffic.lane[1], world.traffic.s[1], world.traffic.v[1] = world.route.lanes[0], 30.0, 3.0
+    world.refresh()
+    values, mask = affordances(world)
+    assert mask[IDX["lead_closing_speed"]] and values[IDX["lead_closing_speed"]] == pytest.approx(2.0)
+    assert values[IDX["lead_inverse_ttc"]] == pytest.approx(2.0 / (20.0 - LENGTH_M), abs=1e-3)
+    assert mask[IDX["hazard_stop"]] and values[IDX["hazard_stop"]] == 0.0  # 7.5 s from the lead
+    world.traffic.s[1], world.traffic.v[1] = 18.0, 0.0  # a standing car 8 m ahead: 1 s away
+    world.refresh()
+    values, mask = affordances(world)
+    assert values[IDX["hazard_stop"]] == 1.0
+    assert values[IDX["lead_inverse_ttc"]] == pytest.approx(5.0 / (8.0 - LENGTH_M), abs=1e-3)
+    world.traffic.v[1] = 9.0  # pulling away: opening, no collision course
+    world.refresh()
+    values, _ = affordances(world)
+    assert values[IDX["lead_closing_speed"]] == pytest.approx(-4.0)
+    assert values[IDX["lead_inverse_ttc"]] == 0.0 and values[IDX["hazard_stop"]] == 0.0
+
+
+def test_a_pedestrian_in_the_path_within_braking_distance_is_a_hazard(world):
+    _place_ego(world, 10.0)
+    fwd = np.array([math.cos(world.ego.heading), math.sin(world.ego.heading)])
+    world.peds.pos[0] = world.ego.position + 6.0 * fwd  # in the path, inside 5^2 / 8 + 4 = 7.1 m
+    world.peds.velocity[0] = 0.0
+    assert affordances(world)[0][IDX["hazard_stop"]] == 1.0
+    world.peds.pos[0] = world.ego.position + 15.0 * fwd  # in the path but beyond the braking distance
+    assert affordances(world)[0][IDX["hazard_stop"]] == 0.0
+
+
+def test_junction_conflict_is_the_nearest_car_in_or_entering_the_next_junction():
+    w, i = _signalled_approach()
+    lane = int(w.route.lanes[i])
+    _place_on_route_lane(w, i, float(w.town.length[lane]) - 10.0)
+    values, mask = affordances(w)
+    assert not mask[IDX["junction_conflict_distance"]]
+    junction = int(w.town.junction[lane])
+    box = [
+        c
+        for c in np.flatnonzero(w.town.is_connector & (w.town.junction == junction))
+        if c != w.route.lanes[i + 1]
+    ]
+    w.traffic.lane[1], w.traffic.s[1] = int(box[0]), 2.0
+    w.refresh()
+    values, mask = affordances(w)
+    npc = w.snapshot().vehicles.position[0]
+    if mask[IDX["junction_conflict_distance"]]:  # seen by the camera
+        expected = float(np.linalg.norm(npc - w.ego.position))
+        assert values[IDX["junction_conflict_distance"]] == pytest.approx(expected, abs=0.1)
+    else:
+        from mtlfd.sim.affordances import in_view
+
+        assert not in_view(w, npc[None])[0]

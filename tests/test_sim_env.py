@@ -13,12 +13,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from mtlfd import names
 from mtlfd.plugins import load_builtins
 from mtlfd.sim.env import ENV_IDS, TownEnv, register_envs
 from mtlfd.sim.rollout import MAX_AGENTS, StepRecord, demonstrate
 
 load_builtins("sim")  # register at import: the conftest restores registries after every test
 TINY = ENV_IDS["mtlfd/TownTiny-v0"]
+
+N_AFF = len(names.AFFORDANCES)
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
@@ -41,7 +44,7 @@ def test_frames_are_not_blank_and_change_as_the_ego_moves():
     assert np.abs(obs["rgb"].astype(int) - first).mean() > 1.0
     bev = env.render()
     assert bev.dtype == np.uint8 and bev.std() > 5.0
-    assert info["affordances"].shape == (13,) and info["affordance_mask"].dtype == bool
+    assert info["affordances"].shape == (N_AFF,) and info["affordance_mask"].dtype == bool
 
 
 @pytest.mark.parametrize(
@@ -72,7 +75,7 @@ def test_demonstrate_yields_records_with_the_documented_fields():
     r = records[0]
     assert r.rgb.shape == (180, 320, 3) and r.rgb.dtype == np.uint8 and r.bev.shape[2] == 3
     assert r.controls.shape == (3,) and r.controls.dtype == np.float32 and r.executed.dtype == np.float32
-    assert r.affordances.shape == (13,) and r.affordance_mask.shape == (13,)
+    assert r.affordances.shape == (N_AFF,) and r.affordance_mask.shape == (N_AFF,)
     assert r.ego_pose.shape == (4,) and r.agents.shape == (MAX_AGENTS, 6)
     assert set(np.unique(r.agents[:, 0])) <= {0.0, 1.0, 2.0}
     assert [x.done_reason for x in records] == [""] * 5 + ["timeout"]

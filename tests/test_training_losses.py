@@ -21,6 +21,8 @@ from mtlfd.training.losses import (
 
 torch.set_num_threads(1)
 
+N_AFF = len(names.AFFORDANCES)
+
 
 @pytest.mark.parametrize(
     ("preset", "alpha", "beta", "presence"),
@@ -73,7 +75,7 @@ def test_total_is_the_weighted_sum_of_the_terms() -> None:
 def test_zero_weights_remove_the_auxiliary_gradients() -> None:
     out = {
         "controls": torch.zeros(2, 3, requires_grad=True),
-        "affordances": torch.zeros(2, 13, requires_grad=True),
+        "affordances": torch.zeros(2, N_AFF, requires_grad=True),
         "primitive_logits": torch.zeros(2, 8, requires_grad=True),
     }
     batch = synthetic_batch(batch=2)
@@ -87,11 +89,11 @@ def test_presence_and_speed_terms_have_known_values() -> None:
     batch["affordance_mask"][:] = False
     batch["affordance_mask"][:, 0] = True
     batch["speed"] = torch.tensor([10.0, 0.0])
-    logits = torch.full((2, 13), -20.0)
+    logits = torch.full((2, N_AFF), -20.0)
     logits[:, 0] = 20.0  # confident and right everywhere
     out = {
         "controls": batch["controls"].clone(),
-        "affordances": torch.zeros(2, 13),
+        "affordances": torch.zeros(2, N_AFF),
         "primitive_logits": torch.zeros(2, 8),
         "presence_logits": logits.requires_grad_(),
         "speed": torch.tensor([0.5, 0.5], requires_grad=True),  # 10 m/s in units of 20 m/s
@@ -110,8 +112,8 @@ def test_presence_and_speed_terms_have_known_values() -> None:
 
 def test_affordance_loss_uses_only_valid_entries_in_normalised_units() -> None:
     scales = torch.tensor(names.affordance_scales())
-    target = torch.full((1, 13), 10.0)
-    mask = torch.zeros(1, 13, dtype=torch.bool)
+    target = torch.full((1, N_AFF), 10.0)
+    mask = torch.zeros(1, N_AFF, dtype=torch.bool)
     mask[0, 0] = True  # lead_distance = 10 m valid, everything else "nothing there"
     pred = target / scales
     pred[0, 1:] = 100.0  # wildly wrong where invalid: must not count

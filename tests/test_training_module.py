@@ -23,6 +23,8 @@ MODEL = {
     "feature_dim": 32,
 }
 
+N_AFF = len(names.AFFORDANCES)
+
 
 def _fit(
     tmp_path,
@@ -121,7 +123,7 @@ def test_figure3_metrics_on_known_values() -> None:
     batch["primitives"][0, 1] = 1.0
     outputs = {
         "controls": torch.tensor([[0.0, 0.5, 0.0], [0.5, 0.0, 0.0]]),
-        "affordances": torch.zeros(2, 13),
+        "affordances": torch.zeros(2, N_AFF),
         "primitive_logits": torch.full((2, 8), -1.0),
     }
     outputs["affordances"][0, 0] = 15.0 / names.affordance_scales()[0]  # predicts 15 m, truth 20 m
@@ -168,7 +170,11 @@ def test_primitive_f1_and_chance_on_known_values() -> None:
     batch["primitives"][:3, 0] = 1.0  # do_nothing on 3 of 4 samples, nothing else ever
     logits = torch.full((4, 8), -1.0)
     logits[:2, 0] = 1.0  # 2 true positives, 1 false negative
-    outputs = {"controls": batch["controls"], "affordances": torch.zeros(4, 13), "primitive_logits": logits}
+    outputs = {
+        "controls": batch["controls"],
+        "affordances": torch.zeros(4, N_AFF),
+        "primitive_logits": logits,
+    }
     metrics.update(outputs, batch)
     m = metrics.compute()
     # do_nothing F1 = 2*2 / (2 + 3) = 0.8; the 7 labels never present nor predicted score 1
@@ -179,10 +185,10 @@ def test_primitive_f1_and_chance_on_known_values() -> None:
     assert "presence_accuracy" not in m  # no presence head in these outputs
     batch["affordance_mask"][:] = False
     batch["affordance_mask"][:3, 0] = True  # lead present on 3 of 4 windows, nothing else ever
-    presence = torch.full((4, 13), -5.0)  # "absent" everywhere: wrong on the 3 leads
+    presence = torch.full((4, N_AFF), -5.0)  # "absent" everywhere: wrong on the 3 leads
     metrics.reset()
     metrics.update({**outputs, "presence_logits": presence}, batch)
     m = metrics.compute()
     assert m["presence_accuracy_lead_distance"] == pytest.approx(0.25)
-    assert m["presence_accuracy"] == pytest.approx((0.25 + 12) / 13)
-    assert m["presence_chance_accuracy"] == pytest.approx((0.75 + 12) / 13)
+    assert m["presence_accuracy"] == pytest.approx((0.25 + N_AFF - 1) / N_AFF)
+    assert m["presence_chance_accuracy"] == pytest.approx((0.75 + N_AFF - 1) / N_AFF)

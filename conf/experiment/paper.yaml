@@ -17,3 +17,5 @@ trainer:
   val_check_interval: 2000
 model:
   channels_last: true
+  labels: paper  # Table 1's 13 affordances
+  aux_speed_input: false  # the paper's heads read the observation feature only

@@ -6,7 +6,7 @@ Orders are part of the dataset schema: index ``i`` of an affordance vector is ``
 from __future__ import annotations
 
 #: The 13 visual affordances of the paper's Table 1, in order. Metres and m/s; see docs/labels.md.
-AFFORDANCES: tuple[str, ...] = (
+PAPER_AFFORDANCES: tuple[str, ...] = (
     "lead_distance",
     "lead_speed",
     "oncoming_distance",
@@ -21,6 +21,35 @@ AFFORDANCES: tuple[str, ...] = (
     "ped_departing_lon",
     "ped_departing_lat",
 )
+
+#: Beyond the paper: the labels that stopping and going need (docs/labels.md, "Stop-and-go labels").
+#: The state of the signal for the movement the route takes at the next signalled junction (one-hot:
+#: ``light_arrow`` = green by a turn arrow while the ball is not), the distance to its stop line,
+#: closing speed and inverse time-to-collision to the lead, CAL's hazard-stop flag, and the distance to
+#: the nearest vehicle in (or entering) the next junction on another approach.
+STOP_GO_AFFORDANCES: tuple[str, ...] = (
+    "light_red",
+    "light_yellow",
+    "light_green",
+    "light_arrow",
+    "stop_line_distance",
+    "lead_closing_speed",
+    "lead_inverse_ttc",
+    "hazard_stop",
+    "junction_conflict_distance",
+)
+
+#: Every affordance a dataset stores, in order: the paper's 13, then the stop-and-go labels.
+AFFORDANCES: tuple[str, ...] = PAPER_AFFORDANCES + STOP_GO_AFFORDANCES
+
+#: Label sets a model trains on (``model.labels``): the rest are predicted but neither supervised nor
+#: read by the control path. ``paper`` is the paper's Table 1.
+LABEL_SETS: dict[str, tuple[str, ...]] = {"paper": PAPER_AFFORDANCES, "stop_go": AFFORDANCES}
+
+#: Affordances that are 0/1 flags (light states, hazard stop).
+FLAG_AFFORDANCES: tuple[str, ...] = ("light_red", "light_yellow", "light_green", "light_arrow", "hazard_stop")
+#: Cap of ``lead_inverse_ttc`` (1/s): a time-to-collision under 0.5 s is "now".
+INVERSE_TTC_CAP: float = 2.0
 
 #: The 8 action primitives (multi-label), in order.
 PRIMITIVES: tuple[str, ...] = (
@@ -59,13 +88,14 @@ def affordance_scales() -> tuple[float, ...]:
     """Per-affordance divisor that maps raw units to roughly [-1, 1] for regression losses.
 
     Distances (``*_distance``, ``ped_*``) are divided by :data:`DISTANCE_CAP_M`, speeds by
-    :data:`SPEED_CAP_MS`; fractions are already in [0, 1].
+    :data:`SPEED_CAP_MS`; fractions, flags and the inverse time-to-collision (1/s, capped at
+    :data:`INVERSE_TTC_CAP`) are already about unit size.
     """
     scales = []
     for name in AFFORDANCES:
         if name.endswith("_speed"):
             scales.append(SPEED_CAP_MS)
-        elif name.endswith("_fraction"):
+        elif name.endswith("_fraction") or name in FLAG_AFFORDANCES or name == "lead_inverse_ttc":
             scales.append(1.0)
         else:
             scales.append(DISTANCE_CAP_M)

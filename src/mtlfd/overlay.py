@@ -52,10 +52,10 @@ class FrameInfo:
         speed: ego speed, m/s.
         controls: (3,) predicted (steer, throttle, brake).
         expert_controls: (3,) the expert's (steer, throttle, brake) at this frame, when known.
-        affordances: (13,) predicted affordances in raw units (m, m/s, fractions).
-        true_affordances: (13,) ground truth in raw units; ``affordance_mask`` (13,) marks valid entries.
+        affordances: (A,) predicted affordances in raw units (m, m/s, fractions).
+        true_affordances: (A,) ground truth in raw units; ``affordance_mask`` (A,) marks valid entries.
         primitive_probs: (8,) sigmoid of the primitive logits.
-        presence_probs: (13,) predicted presence probabilities (networks with presence heads).
+        presence_probs: (A,) predicted presence probabilities (networks with presence heads).
         attention: stage name -> (K,) slot weights or (h, w) spatial map (a concat network has none).
     """
 

@@ -15,7 +15,8 @@ import numpy as np
 from mtlfd.names import AFFORDANCES, CONTROLS, PRIMITIVES
 
 #: Bump on any change to :data:`ARRAYS` (name, dtype, trailing shape) or to the card layout.
-SCHEMA_VERSION: int = 2
+#: 3: the affordances gained the stop-and-go labels (``names.STOP_GO_AFFORDANCES``), 13 -> 22 columns.
+SCHEMA_VERSION: int = 3
 
 #: Frames per chunk of the image arrays: a 6-frame window touches at most two chunks, so a random
 #: window read never decodes a whole episode.
@@ -59,7 +60,7 @@ ARRAYS: dict[str, ArraySpec] = {
     "controls": ArraySpec("float32", (len(CONTROLS),), doc="clean expert steer/throttle/brake (the label)"),
     "executed": ArraySpec("float32", (len(CONTROLS),), doc="noisy controls actually driven"),
     "noise": ArraySpec("bool", (), doc="True while injected noise perturbs the executed controls"),
-    "affordances": ArraySpec("float32", (len(AFFORDANCES),), doc="13 affordances, m / m/s / fractions"),
+    "affordances": ArraySpec("float32", (len(AFFORDANCES),), doc="names.AFFORDANCES: m, m/s, fractions, flags"),
     "affordance_mask": ArraySpec("bool", (len(AFFORDANCES),), doc="True = the affordance is present"),
     "primitives": ArraySpec("bool", (len(PRIMITIVES),), doc="8 action primitives (multi-label)"),
     "ego_pose": ArraySpec("float32", (4,), doc="x m, y m (down), heading rad (+ right), speed m/s"),

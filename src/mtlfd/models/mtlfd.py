@@ -17,6 +17,11 @@ What the control head reads (``model.control_input``, :data:`CONTROL_INPUTS`):
   projection of the observation feature, for what the labels do not describe (e.g. the lane's
   curvature for steering).
 
+``labels`` picks the affordances the model is trained on (``names.LABEL_SETS``: ``paper`` = the
+paper's 13, ``stop_go`` = those and the stop-and-go labels): every affordance is predicted, but only
+the chosen ones are supervised and reach the control path. ``aux_speed_input`` feeds the ego speed
+to the auxiliary heads beside the observation feature (a closing speed or a braking distance needs it).
+
 ``aux_detach`` puts a stop-gradient where the network's own predictions enter the control path, so
 the control loss does not reshape the auxiliary heads. Teacher forcing (``teacher_forcing``, used by
 :class:`~mtlfd.training.module.MTLfDModule`) feeds noisy labels instead of predictions to the control
@@ -79,6 +84,9 @@ class MTLfDNet(nn.Module):
         control_input: one of :data:`CONTROL_INPUTS` (what the control head reads).
         residual: the ``both`` input's feature residual (obs feature -> narrow vector), else ``None``.
         aux_detach: stop the control loss's gradient at the network's own predictions.
+        labels: the affordances the model is trained on and the control path reads (a
+            ``names.LABEL_SETS`` key); the others are zeroed on their way to the control path.
+        aux_speed_input: the auxiliary heads read the scaled ego speed beside the observation feature.
     """
 
     def __init__(
@@ -91,6 +99,8 @@ class MTLfDNet(nn.Module):
         control_input: str = "features",
         residual: nn.Module | None = None,
         aux_detach: bool = False,
+        labels: str = "paper",
+        aux_speed_input: bool = False,
     ) -> None:
         super().__init__()
         if control_input not in CONTROL_INPUTS:
@@ -102,6 +112,8 @@ class MTLfDNet(nn.Module):
         self.control_input = control_input
         self.residual = residual
         self.aux_detach = aux_detach
+        self.aux_speed_input = aux_speed_input
+        self.register_buffer("label_columns", label_columns(labels), persistent=False)
         self.encoder = encoder
         self.project = nn.Sequential(nn.Linear(encoder.out_dim, feature_dim), nn.ReLU(inplace=True))
         self.fusion = fusion
@@ -172,12 +184,13 @@ class MTLfDNet(nn.Module):
         feature = self.project(pooled)
         scaled_speed = (speed.float() / names.SPEED_CAP_MS).unsqueeze(1)
         obs, obs_attention = self.fusion.observe(feature, scaled_speed, command.long(), **extra)
+        head_in = torch.cat([obs, scaled_speed.to(obs.dtype)], dim=1) if self.aux_speed_input else obs
         out: dict[str, Any] = {
-            "affordances": self.affordance_head(obs),
-            "primitive_logits": self.primitive_head(obs),
+            "affordances": self.affordance_head(head_in),
+            "primitive_logits": self.primitive_head(head_in),
         }
         if self.presence_head is not None:
-            out["presence_logits"] = self.presence_head(obs)
+            out["presence_logits"] = self.presence_head(head_in)
         if self.speed_head is not None:
             out["speed"] = self.speed_head(feature).squeeze(1)
         query, primitive_logits = self._aux_inputs(out, aux_override or {}, override_rows)
@@ -201,7 +214,8 @@ class MTLfDNet(nn.Module):
         rows: torch.Tensor | None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The affordance query and primitive logits that feed the control path: the network's own
-        predictions (detached with ``aux_detach``), replaced by ``override`` in ``rows``."""
+        predictions (detached with ``aux_detach``), replaced by ``override`` in ``rows``, with the
+        affordances outside :attr:`labels` zeroed."""
 
         def own(key: str) -> torch.Tensor:
             return out[key].detach() if self.aux_detach else out[key]
@@ -212,14 +226,15 @@ class MTLfDNet(nn.Module):
             given = given.to(mine.dtype)
             return given if rows is None else torch.where(rows.view(-1, 1), given, mine)
 
-        values = pick(own("affordances"), override.get("affordances"))
+        keep = self.label_columns.to(out["affordances"].dtype)
+        values = pick(own("affordances"), override.get("affordances")) * keep
         given_primitives = override.get("primitives")
         if given_primitives is not None:
             given_primitives = torch.logit(given_primitives.float().clamp(_EPS, 1 - _EPS))
         primitive_logits = pick(own("primitive_logits"), given_primitives)
         if self.presence_head is None:
             return values, primitive_logits
-        presence = pick(torch.sigmoid(own("presence_logits")), override.get("presence"))
+        presence = pick(torch.sigmoid(own("presence_logits")), override.get("presence")) * keep
         return torch.cat([values * presence, presence], dim=1), primitive_logits
 
 
@@ -281,8 +296,21 @@ def check_model_config(cfg: Mapping[str, Any]) -> None:
         )
 
 
+def label_columns(labels: str) -> torch.Tensor:
+    """(A,) bool: which of ``names.AFFORDANCES`` the label set ``labels`` trains.
+
+    Raises:
+        ValueError: an unknown label set (listing the valid ones).
+    """
+    if labels not in names.LABEL_SETS:
+        raise ValueError(f"model.labels={labels!r} is not one of {', '.join(names.LABEL_SETS)}")
+    chosen = set(names.LABEL_SETS[labels])
+    return torch.tensor([name in chosen for name in names.AFFORDANCES])
+
+
 def _check_control_path(cfg: Mapping[str, Any]) -> None:
     """The control-path keys of a model config (see :func:`check_model_config`)."""
+    label_columns(cfg.get("labels", "paper"))
     control_input = cfg.get("control_input", "features")
     if control_input not in CONTROL_INPUTS:
         raise ValueError(f"model.control_input={control_input!r} is not one of {', '.join(CONTROL_INPUTS)}")
@@ -302,9 +330,9 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
             ``presence``/``speed`` -> ``{"type": ...}`` or null, default :data:`DEFAULT_HEADS`),
             ``feature_dim`` (default 512), ``channels_last``, the control path's ``control_input``
             (default ``features``), ``residual_width`` / ``residual_dropout`` (``both`` only) and
-            ``aux_detach`` (``teacher_forcing`` is read by the LightningModule). A saved config without
-            ``presence`` / ``speed`` or the control-path keys (an older checkpoint) builds the network
-            it was trained with.
+            ``aux_detach`` (``teacher_forcing`` is read by the LightningModule), ``labels`` (default
+            ``paper``) and ``aux_speed_input`` (default false). A saved config without ``presence`` /
+            ``speed`` or these keys builds the network it was trained with.
 
     Returns:
         An :class:`MTLfDNet`; its output contract is :meth:`MTLfDNet.forward`.
@@ -333,10 +361,12 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         width = int(cfg.get("residual_width", RESIDUAL_WIDTH))
         dropout = float(cfg.get("residual_dropout", RESIDUAL_DROPOUT))
         residual = nn.Sequential(nn.Linear(fusion.obs_dim, width), nn.ReLU(), nn.Dropout(dropout))
+    aux_speed_input = bool(cfg.get("aux_speed_input", False))
+    aux_in = fusion.obs_dim + int(aux_speed_input)
     sizes = {
-        "affordances": (fusion.obs_dim, n_aff),
-        "presence": (fusion.obs_dim, n_aff),
-        "primitives": (fusion.obs_dim, len(names.PRIMITIVES)),
+        "affordances": (aux_in, n_aff),
+        "presence": (aux_in, n_aff),
+        "primitives": (aux_in, len(names.PRIMITIVES)),
         "controls": (
             _control_width(control_input, fusion, "presence" in heads_cfg, residual),
             len(names.CONTROLS),
@@ -356,6 +386,8 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         control_input=control_input,
         residual=residual,
         aux_detach=bool(cfg.get("aux_detach", False)),
+        labels=cfg.get("labels", "paper"),
+        aux_speed_input=aux_speed_input,
     )
 
 

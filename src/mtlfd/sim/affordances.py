@@ -1,4 +1,5 @@
-"""The 13 visual affordances (``names.AFFORDANCES``) from the privileged world state.
+"""The visual affordances (``names.AFFORDANCES``: the paper's 13, then the stop-and-go labels) from
+the privileged world state.
 
 Conventions (all in metres and m/s; see docs/simulator.md). Only what the front camera can show
 is labelled: a vehicle or pedestrian counts only while its centre is inside the ``rgb`` camera's
@@ -19,6 +20,23 @@ field of view and within ``DISTANCE_CAP_M`` of it (:func:`in_view`).
   "approaching") or not ("departing"); reported in the ego frame, ``lon`` forward, ``lat`` positive =
   right of the ego.
 
+The stop-and-go labels (``names.STOP_GO_AFFORDANCES``):
+
+* ``light_red`` / ``light_yellow`` / ``light_green`` / ``light_arrow``: one-hot state of the signal for
+  the movement the route takes at the next signalled junction whose stop line is within the cap
+  (``light_arrow``: that turn is green by its arrow while the ball is not; ``light_green`` is then 1
+  too). Invalid inside a junction and where no signalled stop line is ahead.
+* ``stop_line_distance``: metres along the route to that stop line (valid with the light).
+* ``lead_closing_speed``: ego speed minus the lead's (m/s, + = closing); ``lead_inverse_ttc``: the
+  closing speed over the bumper gap (1/s, 0 when opening, capped at ``INVERSE_TTC_CAP``). Valid
+  with the lead.
+* ``hazard_stop`` (CAL's flag): 1 when the lead is less than ``HAZARD_TTC_S`` from a collision or a
+  pedestrian is in the path within the braking distance ``v^2 / (2 * HAZARD_DECEL_MS2) +
+  HAZARD_MARGIN_M``. Always valid.
+* ``junction_conflict_distance``: metres from the ego to the nearest seen vehicle inside the next
+  junction, or on another of its approaches within ``APPROACH_M`` of the stop line, while that
+  junction is within the cap.
+
 Missing entries are filled with ``DISTANCE_CAP_M`` for distances and 0 for speeds, and their mask is
 False (mask True = something is there); values are clipped to the caps.
 """
@@ -29,9 +47,9 @@ import math
 
 import numpy as np
 
-from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, SPEED_CAP_MS, STOP_REASONS
+from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, INVERSE_TTC_CAP, SPEED_CAP_MS, STOP_REASONS
 from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M
-from mtlfd.sim.state import GREEN
+from mtlfd.sim.state import GREEN, RED, YELLOW
 from mtlfd.sim.town import LEFT, RIGHT
 from mtlfd.sim.world import World
 
@@ -43,7 +61,7 @@ PED_CORRIDOR_M = 8.0
 
 
 def affordances(world: World) -> tuple[np.ndarray, np.ndarray]:
-    """(13,) float32 values and (13,) bool validity mask, in ``names.AFFORDANCES`` order."""
+    """(A,) float32 values and (A,) bool validity mask, in ``names.AFFORDANCES`` order."""
     values = np.zeros(len(AFFORDANCES), np.float32)
     mask = np.zeros(len(AFFORDANCES), bool)
 
@@ -75,7 +93,48 @@ def affordances(world: World) -> tuple[np.ndarray, np.ndarray]:
         ped = nearest_pedestrian(world, approaching=kind == "approaching")
         put(f"ped_{kind}_lon", ped and ped[0])
         put(f"ped_{kind}_lat", ped and ped[1])
+    signal = next_signal(world)
+    for name, code in (("light_red", RED), ("light_yellow", YELLOW), ("light_green", GREEN)):
+        put(name, signal and float(signal[1] == code), 1.0, 0.0)
+    put("light_arrow", signal and float(signal[2]), 1.0, 0.0)
+    put("stop_line_distance", signal and signal[0])
+    closing = lead and world.ego.speed - lead[1]
+    put("lead_closing_speed", closing, SPEED_CAP_MS, 0.0)
+    inverse_ttc = lead and max(closing, 0.0) / max(lead[0] - LENGTH_M, 0.5)
+    put("lead_inverse_ttc", inverse_ttc, INVERSE_TTC_CAP, 0.0)
+    braking_m = world.ego.speed**2 / (2.0 * HAZARD_DECEL_MS2) + HAZARD_MARGIN_M
+    hazard = (inverse_ttc or 0.0) > 1.0 / HAZARD_TTC_S or pedestrian_in_path(world, braking_m)
+    put("hazard_stop", float(hazard), 1.0)
+    put("junction_conflict_distance", junction_conflict(world))
     return values, mask
+
+
+#: ``hazard_stop``: a lead closer than this in time-to-collision (s), or a pedestrian in the path within
+#: the distance the ego needs to stop at this deceleration (m/s^2) plus a margin (m).
+HAZARD_TTC_S, HAZARD_DECEL_MS2, HAZARD_MARGIN_M = 2.0, 4.0, 4.0
+
+
+def next_signal(world: World) -> tuple[float, int, bool] | None:
+    """(metres to the stop line, lamp state, green by arrow) of the signal for the movement the route
+    takes at the next signalled junction within the cap; ``None`` inside a junction or with none ahead."""
+    town, route = world.town, world.route
+    if town.is_connector[world.lane]:
+        return None
+    for i in range(world.route_index, len(route.lanes) - 1):
+        lane = int(route.lanes[i])
+        if town.is_connector[lane]:
+            return None  # the first junction ahead is not signalled
+        to_line = route.start_s[i] + town.length[lane] - world.route_s
+        if to_line > DISTANCE_CAP_M:
+            return None
+        movement = int(route.lanes[i + 1])
+        if not town.is_connector[movement]:
+            continue  # a lane change along the road, not a junction
+        if not town.junctions[int(town.junction[lane])].signalled:
+            return None
+        state = int(world.lights[movement])
+        return max(float(to_line), 0.0), state, bool(state == GREEN and world.lights[lane] != GREEN)
+    return None
 
 
 def _route_ahead(world: World) -> list[tuple[int, float]]:
@@ -281,28 +340,57 @@ def stop_reason(world: World) -> int:
         signalled = town.junctions[int(town.junction[world.lane])].signalled
         if signalled and world.lights[world.lane] != GREEN:
             return STOP_REASONS.index("red_light")
-    peds = world.peds
-    close = np.flatnonzero(np.linalg.norm(peds.pos - world.ego.position, axis=1) < STOP_PEDESTRIAN_M + 5.0)
-    close = close[in_view(world, peds.pos[close])]
-    if len(close):
-        p_along, p_across, normal = path_frame(world, peds.pos[close], STOP_PEDESTRIAN_M)
-        later = p_across + PED_PREVIEW_S * (peds.velocity[close] * normal).sum(axis=1)
-        in_path = np.minimum(np.abs(p_across), np.abs(later)) < PED_PATH_HALF_WIDTH_M
-        if (in_path & (p_along <= STOP_PEDESTRIAN_M)).any():
-            return STOP_REASONS.index("pedestrian")
+    if pedestrian_in_path(world, STOP_PEDESTRIAN_M):
+        return STOP_REASONS.index("pedestrian")
     lane = world.lane
     junction = int(town.junction[lane])
     at_line = town.is_connector[lane] or town.length[lane] - world.lane_s < AT_LINE_M
     if not at_line:
         return STOP_REASONS.index("unseen")
+    if len(_junction_traffic(world, junction, lane)):
+        return STOP_REASONS.index("junction")
+    return STOP_REASONS.index("unseen")
+
+
+def pedestrian_in_path(world: World, ahead_m: float) -> bool:
+    """True when a pedestrian the camera sees is in the route path within ``ahead_m`` metres, now or
+    ``PED_PREVIEW_S`` later (within ``PED_PATH_HALF_WIDTH_M`` of it)."""
+    peds = world.peds
+    close = np.flatnonzero(np.linalg.norm(peds.pos - world.ego.position, axis=1) < ahead_m + 5.0)
+    close = close[in_view(world, peds.pos[close])]
+    if not len(close):
+        return False
+    along, across, normal = path_frame(world, peds.pos[close], ahead_m)
+    later = across + PED_PREVIEW_S * (peds.velocity[close] * normal).sum(axis=1)
+    in_path = np.minimum(np.abs(across), np.abs(later)) < PED_PATH_HALF_WIDTH_M
+    return bool((in_path & (along <= ahead_m)).any())
+
+
+def _junction_traffic(world: World, junction: int, own_lane: int) -> np.ndarray:
+    """The NPC rows (>= 1) that the camera sees inside ``junction`` or on another of its approaches
+    within ``APPROACH_M`` of the stop line."""
+    town, t = world.town, world.traffic
+    npc = np.arange(1, t.n + 1)
     lanes = t.lane[npc]
     in_box = town.is_connector[lanes] & (town.junction[lanes] == junction)
     approaching = (
         ~town.is_connector[lanes]
         & (town.junction[lanes] == junction)
-        & (lanes != lane)
+        & (lanes != own_lane)
         & (town.length[lanes] - t.s[npc] < APPROACH_M)
     )
-    if (seen & (in_box | approaching)).any():
-        return STOP_REASONS.index("junction")
-    return STOP_REASONS.index("unseen")
+    rows = npc[in_box | approaching]
+    return rows[in_view(world, world.snapshot().vehicles.position[rows - 1])]
+
+
+def junction_conflict(world: World) -> float | None:
+    """Metres to the nearest vehicle of :func:`_junction_traffic` at the junction the ego is in or
+    drives to next (within the cap), or ``None``."""
+    town, lane = world.town, world.lane
+    if not town.is_connector[lane] and town.length[lane] - world.lane_s > DISTANCE_CAP_M:
+        return None
+    rows = _junction_traffic(world, int(town.junction[lane]), lane)
+    if not len(rows):
+        return None
+    positions = world.snapshot().vehicles.position[rows - 1]
+    return float(np.linalg.norm(positions - world.ego.position, axis=1).min())

@@ -8,8 +8,9 @@
 * reward: metres of route progress in the step, -10 on a collision or leaving the road;
 * terminated on collision, off-road, final goal, or standing still for ``stuck_s``; truncated at
   ``max_time_s``;
-* ``info``: ``affordances`` (13,), ``affordance_mask`` (13,), ``privileged`` (ego pose, lane, route
-  progress, NPC and pedestrian arrays), ``events``, ``route_completion``, ``done_reason``.
+* ``info``: ``affordances`` (A,), ``affordance_mask`` (A,) (A = ``len(names.AFFORDANCES)``),
+  ``privileged`` (ego pose, lane, route progress, NPC and pedestrian arrays), ``events``,
+  ``route_completion``, ``done_reason``.
 
 ``env.unwrapped.world`` is the privileged world (what the expert reads). With ``render: false`` the
 cameras are skipped and ``rgb`` is black (fast statistics runs).

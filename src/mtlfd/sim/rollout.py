@@ -36,7 +36,7 @@ class StepRecord:
         speed: ego m/s. command: index into ``names.COMMANDS``.
         controls: (3,) float32 clean expert (steer, throttle, brake) -- the label.
         executed: (3,) float32 controls actually applied (with noise). noise: True while noise is active.
-        affordances: (13,) float32 raw units; affordance_mask: (13,) bool (True = something is there).
+        affordances: (A,) float32 raw units; affordance_mask: (A,) bool (True = something is there).
         ego_pose: (4,) float32 (x, y, heading, speed).
         lane_offset: metres from the own lane's centre, + right.
         yaw_rate: rad/s, + right.

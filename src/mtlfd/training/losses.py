@@ -121,7 +121,8 @@ def _scales(device: torch.device) -> torch.Tensor:
 
 
 def masked_affordance_mse(pred: torch.Tensor, raw_target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """MSE between normalised predictions and raw targets scaled down, over valid entries only (0 if none)."""
+    """MSE between normalised predictions and raw targets scaled down, over valid entries only (0 if none);
+    ``mask`` is (B, A), or broadcastable to it."""
     err = (pred.float() - raw_target / _scales(pred.device)) ** 2
     valid = mask.to(err.dtype)
     return (err * valid).sum() / valid.sum().clamp(min=1.0)
@@ -150,6 +151,7 @@ def mtlfd_loss(
     batch: Mapping[str, torch.Tensor],
     weights: LossWeights,
     params: Iterable[torch.Tensor] = (),
+    columns: torch.Tensor | None = None,
 ) -> dict[str, torch.Tensor]:
     """Eq. 3 on one batch.
 
@@ -159,6 +161,7 @@ def mtlfd_loss(
             ``speed`` in m/s).
         weights: the term weights.
         params: the parameters of the L2 term (skipped when gamma is 0), e.g. :func:`l2_parameters`.
+        columns: (A,) bool, the affordances supervised (``model.labels``); ``None``: all of them.
 
     Returns:
         ``loss`` (the total to minimise) and its unweighted terms ``control``, ``affordances``,
@@ -166,10 +169,13 @@ def mtlfd_loss(
         Terms with weight 0 are still reported (detached) for the curves.
     """
     control = F.mse_loss(outputs["controls"].float(), batch["controls"])
+    columns = torch.ones(batch["affordances"].shape[1], dtype=torch.bool) if columns is None else columns
+    columns = columns.to(batch["affordances"].device)
+    valid = batch["affordance_mask"] & columns
     terms = {
         "affordances": (
             weights.alpha,
-            masked_affordance_mse(outputs["affordances"], batch["affordances"], batch["affordance_mask"]),
+            masked_affordance_mse(outputs["affordances"], batch["affordances"], valid),
         ),
         "primitives": (
             weights.beta,
@@ -178,8 +184,8 @@ def mtlfd_loss(
         "l2": (weights.gamma, l2_penalty(params) if weights.gamma > 0 else control.new_zeros(())),
     }
     if "presence_logits" in outputs:
-        target = batch["affordance_mask"].float()
-        bce = F.binary_cross_entropy_with_logits(outputs["presence_logits"].float(), target)
+        target = batch["affordance_mask"][:, columns].float()
+        bce = F.binary_cross_entropy_with_logits(outputs["presence_logits"][:, columns].float(), target)
         terms["presence"] = (weights.presence, bce)
     if "speed" in outputs:
         mse = F.mse_loss(outputs["speed"].float(), batch["speed"].float() / names.SPEED_CAP_MS)

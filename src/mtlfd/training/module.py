@@ -146,7 +146,7 @@ class MTLfDModule(pl.LightningModule):
             self.teacher.update(outputs, batch)
         else:
             outputs = self.net(batch["frames"], batch["speed"], batch["command"])
-        return outputs, mtlfd_loss(outputs, batch, self.weights, self._l2_params)
+        return outputs, mtlfd_loss(outputs, batch, self.weights, self._l2_params, self.net.label_columns)
 
     def _logs_this_step(self) -> bool:
         """Whether the Trainer writes step metrics after this step (every ``log_every_n_steps``).

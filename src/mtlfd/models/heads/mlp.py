@@ -28,7 +28,7 @@ class MLPHead(nn.Module):
 
     Args:
         in_dim: input width.
-        out_dim: output width (13 affordances, 8 primitive logits).
+        out_dim: output width (one per affordance, 8 primitive logits).
         hidden: hidden layer widths.
         dropout: dropout after each hidden layer.
     """

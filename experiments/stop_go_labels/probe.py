@@ -1,0 +1,150 @@
+"""How much of the expert's braking do ground-truth labels explain, with and without the stop-and-go labels?
+
+The traffic-cell probe (``experiments/traffic_cell/control_fit.py --probe``) found that a small MLP
+reading the paper's 13 ground-truth affordances (values, presence, speed, command) brakes on 0.76 of
+the expert's hard-brake frames: a quarter of the braking is not in the labels at all, so no control
+head reading predictions of them could brake there either. This trains the same probe
+(:func:`control_fit.fit_probe`) on each label set of one dataset of expert demonstrations and
+scores it on held-out episodes:
+
+* ``paper``: the 13 columns of the paper's Table 1;
+* ``stop_go``: all 22 (``names.AFFORDANCES``), the default ``model.labels``;
+* ``paper + <group>``: the 13 and one group of the stop-and-go labels, to see which group explains
+  the braking that the 13 miss.
+
+Per set it reports the share of hard-brake frames (expert brake >= 0.9) where the probe brakes
+above 0.5 (with a Wilson interval over frames) and the share of no-brake frames (brake <= 0.1)
+where it does (false alarms). Episodes alternate between the probe's training and test halves;
+``--seeds`` probes of different initialisation are averaged.
+
+    mtlfd-generate sim=default data=default data.path=outputs/stop_go/demos \\
+        data.generate.frames=12000 data.generate.max_frames=600 data.generate.workers=2 \\
+        sim.sensors.rgb.width=64 sim.sensors.rgb.height=36
+    .venv/bin/python experiments/stop_go_labels/probe.py --data outputs/stop_go/demos
+
+Writes ``experiments/stop_go_labels/results/probe.json`` and ``.md`` (``--out`` to change).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "traffic_cell"))
+from control_fit import GROUPS, fit_probe, probe_inputs
+
+from mtlfd.data.store import DemoStore
+from mtlfd.data.windows import load_labels
+from mtlfd.eval.metrics import wilson_interval
+from mtlfd.names import AFFORDANCES, BRAKE, PAPER_AFFORDANCES, affordance_scales
+
+RESULTS = Path(__file__).parent / "results"
+#: The stop-and-go labels in groups, each added alone to the paper's 13.
+LABEL_GROUPS: dict[str, tuple[str, ...]] = {
+    "lights": ("light_red", "light_yellow", "light_green", "light_arrow", "stop_line_distance"),
+    "lead dynamics": ("lead_closing_speed", "lead_inverse_ttc"),
+    "hazard_stop": ("hazard_stop",),
+    "junction conflict": ("junction_conflict_distance",),
+}
+
+
+def label_sets() -> dict[str, tuple[str, ...]]:
+    """Name -> the affordance columns a probe reads."""
+    sets = {"paper": PAPER_AFFORDANCES, "stop_go": AFFORDANCES}
+    sets.update({f"paper + {name}": PAPER_AFFORDANCES + cols for name, cols in LABEL_GROUPS.items()})
+    return sets
+
+
+def set_inputs(labels: Mapping[str, np.ndarray], rows: np.ndarray, columns: Sequence[str]) -> np.ndarray:
+    """The probe's inputs from the ground-truth labels of ``columns`` at frames ``rows``."""
+    idx = [AFFORDANCES.index(name) for name in columns]
+    scales = np.asarray(affordance_scales(), np.float32)[idx]
+    values = labels["affordances"][rows][:, idx] / scales
+    mask = labels["affordance_mask"][rows][:, idx].astype(np.float32)
+    return probe_inputs(values, mask, labels["speed"][rows], labels["command"][rows])
+
+
+def split_rows(starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frame rows of the even episodes (the probe's training half) and of the odd ones (its test)."""
+    episodes = [np.arange(starts[i], starts[i + 1]) for i in range(len(starts) - 1)]
+    return np.concatenate(episodes[0::2]), np.concatenate(episodes[1::2])
+
+
+def score(probe: torch.nn.Module, inputs: np.ndarray, brake: np.ndarray) -> dict[str, list[int]]:
+    """Per brake group: ``[frames where the probe brakes > 0.5, frames]``."""
+    with torch.inference_mode():
+        said = probe(torch.from_numpy(inputs)).squeeze(1).numpy() > 0.5
+    return {group: [int(said[rule(brake)].sum()), int(rule(brake).sum())] for group, rule in GROUPS.items()}
+
+
+def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
+    """Fits and scores every label set's probe ``seeds`` times; counts are summed over the seeds."""
+    labels, starts, _ = load_labels(DemoStore(data))
+    train_rows, test_rows = split_rows(starts)
+    brake = labels["controls"][:, BRAKE]
+    rows = []
+    for name, columns in label_sets().items():
+        counts = {group: [0, 0] for group in GROUPS}
+        for seed in range(seeds):
+            probe = fit_probe(set_inputs(labels, train_rows, columns), brake[train_rows], epochs, seed)
+            said = score(probe, set_inputs(labels, test_rows, columns), brake[test_rows])
+            for group, (hit, n) in said.items():
+                counts[group][0] += hit
+                counts[group][1] += n
+        rows.append({"labels": name, "columns": len(columns), **counts})
+    return {
+        "data": str(data),
+        "episodes": len(starts) - 1,
+        "frames": {"train": len(train_rows), "test": len(test_rows)},
+        "seeds": seeds,
+        "epochs": epochs,
+        "rows": rows,
+    }
+
+
+def markdown(results: Mapping[str, Any]) -> str:
+    """The table: per label set, the shares of hard-brake and no-brake test frames braked above 0.5."""
+    lines = [
+        f"Probe on {results['frames']['train']} frames of the even episodes of `{results['data']}` "
+        f"({results['episodes']} episodes), scored on the {results['frames']['test']} frames of the "
+        f"odd ones; {results['seeds']} probe seeds, counts summed.",
+        "",
+        "| labels | columns | hard brake: > 0.5 [95% CI] | no brake: > 0.5 |",
+        "|---|---|---|---|",
+    ]
+    for row in results["rows"]:
+        hit, n = row["hard_brake"]
+        low, high = wilson_interval(hit, n)
+        alarms, quiet = row["no_brake"]
+        lines.append(
+            f"| {row['labels']} | {row['columns']} | {hit / max(n, 1):.2f} [{low:.2f}, {high:.2f}] "
+            f"({hit}/{n}) | {alarms / max(quiet, 1):.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    """Runs the probes and writes the JSON and markdown."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, required=True, help="a dataset of schema version >= 3")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--epochs", type=int, default=100)
+    parser.add_argument("--out", type=Path, default=RESULTS / "probe")
+    args = parser.parse_args()
+    torch.set_num_threads(2)
+    results = run(args.data, args.seeds, args.epochs)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
+    args.out.with_suffix(".md").write_text(markdown(results))
+    print(markdown(results))
+
+
+if __name__ == "__main__":
+    main()
