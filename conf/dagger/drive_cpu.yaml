@@ -33,7 +33,7 @@ suite:
   cells:
     - [straight, empty]
     - [one_turn, empty]
-    - [navigation_dynamic, regular]
+    - [navigation_dynamic, paper]  # the traffic cell: 120 vehicles / 140 pedestrians (v1's `regular`)
 dagger:
   # the expert's share of the executed controls per iteration: BC, then five DAgger iterations
   beta: [1.0, 0.5, 0.25, 0.0, 0.0, 0.0]
@@ -52,4 +52,4 @@ dagger:
     suites:
       tiny: [suite=tiny, "suite.seeds=[0,1]"]
       town: [suite=town, "suite.seeds=[0]", suite.episodes=1,
-             "suite.cells=[[straight,empty],[one_turn,empty],[navigation_dynamic,regular]]"]
+             "suite.cells=[[straight,empty],[one_turn,empty],[navigation_dynamic,paper]]"]
