@@ -2,6 +2,7 @@
 # when `path` is missing (train.py calls mtlfd.data.generate.ensure_dataset, then builds DemoDataModule).
 path: ${paths.data_dir}/demos
 history: 6           # frames per window: 5 history + current (the paper's stack)
+history_dropout: 0.0  # training windows whose past frames all become the current one (copycat check)
 batch_size: 32
 val_fraction: 0.07   # held-out contiguous tail; the paper held out 10k of 150k frames
 num_workers: 0       # frames sit decoded in memory: worker processes only add copies

@@ -9,7 +9,8 @@ draws of noise and dropout differ per frame, as sensor noise does.
 
 An augmentation is an :data:`mtlfd.registries.AUGMENTATIONS` entry, built from
 ``{"type": name, "p": probability, ...}``; its ``__call__(frames, generator)`` returns the augmented
-batch. A config lists them as ``{name: kwargs}``, applied in that order by :class:`BatchAugment`.
+batch. A config lists them as ``{name: kwargs}``, applied in that order by :class:`BatchAugment`;
+:class:`HistoryDropout` (``data.history_dropout``, the copycat check) comes after them.
 """
 
 from __future__ import annotations
@@ -169,23 +170,47 @@ class IntensityShift(_Augmentation):
         return frames.add_(_per_window(_uniform(shape, self.shift, frames, gen)))
 
 
+class HistoryDropout(_Augmentation):
+    """Replaces every past frame of a chosen window by its current (last) frame: the copycat check.
+
+    After Wen et al. 2021, "Fighting Copycat Agents in Behavioral Cloning from Observation
+    Histories": with the speed already an input, a frame stack lets the network read the past action
+    off the motion between frames and copy it. A dropped window carries no motion cue, so its control
+    must come from the current scene, the speed and the command. It is also what a policy sees at an
+    episode start, where :class:`mtlfd.eval.policy.Policy` fills its history with the first frame.
+
+    Not an AUGMENTATIONS entry: ``data.history_dropout`` sets it, and :class:`BatchAugment` applies it
+    after the image augmentations, so the frames of a dropped window are exact copies.
+    """
+
+    def apply(self, frames: torch.Tensor, gen: torch.Generator | None) -> torch.Tensor:
+        frames[:, :-1] = frames[:, -1:]
+        return frames
+
+
 class BatchAugment:
-    """The configured augmentations applied in order to a batch of windows.
+    """The configured augmentations applied in order to a batch of windows, then history dropout.
 
     Args:
         cfg: ``{name: kwargs}`` of AUGMENTATIONS entries (``None`` or a null kwargs entry disables it).
         seed: seed of the generator (one per device), so an augmented epoch is reproducible.
+        history_dropout: probability per window of :class:`HistoryDropout`; 0 adds no op and draws
+            no random number, so a recipe without it keeps its random stream.
 
     Raises:
         RegistryError: for an unknown augmentation name, listing the valid ones.
     """
 
-    def __init__(self, cfg: Mapping[str, Mapping | None] | None, seed: int = 0) -> None:
+    def __init__(
+        self, cfg: Mapping[str, Mapping | None] | None, seed: int = 0, history_dropout: float = 0.0
+    ) -> None:
         self.ops = [
             AUGMENTATIONS.build({"type": name, **dict(kwargs)})
             for name, kwargs in (cfg or {}).items()
             if kwargs is not None
         ]
+        if history_dropout > 0:
+            self.ops.append(HistoryDropout(history_dropout))
         self.seed = seed
         self._generators: dict[str, torch.Generator] = {}
 

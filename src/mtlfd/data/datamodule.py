@@ -19,7 +19,12 @@ from mtlfd.data.augment import BatchAugment
 from mtlfd.data.sampling import check_sampling, window_weights
 from mtlfd.data.spec import DataSpec
 from mtlfd.data.store import read_card
-from mtlfd.data.windows import WindowDataset, collate_batch, load_windows
+from mtlfd.data.windows import WindowDataset, check_windows, collate_batch, load_windows
+
+#: The longest ``data.history`` accepted, in frames: ~10 s at the recorder's 6 fps, ten times the
+#: paper's stack. A batch of 32 such 320x180 windows is 1.4 GB of float frames on the device, and the
+#: encoder stem reads all of them at once; a longer memory wants a recurrent model, not a wider stem.
+MAX_HISTORY = 64
 
 
 def frames_to_float(frames: torch.Tensor) -> torch.Tensor:
@@ -32,7 +37,8 @@ class DemoDataModule(L.LightningDataModule):
 
     Args:
         path: dataset folder (made by ``mtlfd-generate`` or :func:`mtlfd.data.generate.ensure_dataset`).
-        history: frames per window, current frame included (paper: 6 = 5 history + current).
+        history: frames per window, current frame included (paper: 6 = 5 history + current), at
+            most :data:`MAX_HISTORY`.
         batch_size: windows per batch.
         val_fraction: share of frames held out as one contiguous tail (paper: 10k of 150k ~ 0.07).
         num_workers: DataLoader worker processes (0 is fastest when frames are in memory).
@@ -44,10 +50,14 @@ class DemoDataModule(L.LightningDataModule):
             DAgger uses it so that every iteration is validated on the same demonstrations.
         sampling: ``{event: weight}`` oversampling of rare training events (see
             :mod:`mtlfd.data.sampling`), or ``None`` for uniform sampling.
+        history_dropout: probability that a training window has every past frame replaced by its
+            current frame (:class:`~mtlfd.data.augment.HistoryDropout`, the copycat check); 0 is off.
+            Validation and inference never drop.
 
     Raises:
         DatasetError: if ``path`` is not a readable dataset (checked here, before any training).
-        ValueError: for a non-positive history or batch size, or a val_fraction outside [0, 1).
+        ValueError: for a history outside [1, MAX_HISTORY], a non-positive batch size, or a
+            val_fraction outside [0, 1) or history_dropout outside [0, 1].
     """
 
     def __init__(
@@ -63,19 +73,24 @@ class DemoDataModule(L.LightningDataModule):
         pin_memory: bool = False,
         val_path: str | None = None,
         sampling: Mapping[str, float] | None = None,
+        history_dropout: float = 0.0,
     ) -> None:
         super().__init__()
         for name, value in dict(history=history, batch_size=batch_size).items():
             if int(value) < 1:
                 raise ValueError(f"data.{name} must be >= 1, got {value}")
+        if int(history) > MAX_HISTORY:
+            raise ValueError(f"data.history must be <= {MAX_HISTORY} frames, got {history}")
         if not 0.0 <= val_fraction < 1.0:
             raise ValueError(f"data.val_fraction must be in [0, 1), got {val_fraction}")
+        if not 0.0 <= history_dropout <= 1.0:
+            raise ValueError(f"data.history_dropout must be in [0, 1], got {history_dropout}")
         if num_workers < 0:
             raise ValueError(f"data.num_workers must be >= 0, got {num_workers}")
         self.path, self.history, self.batch_size = str(path), int(history), int(batch_size)
         self.val_fraction, self.num_workers, self.seed = float(val_fraction), int(num_workers), int(seed)
         self.memory_budget_gb, self.pin_memory = float(memory_budget_gb), bool(pin_memory)
-        self.augment = BatchAugment(augment, seed=seed)
+        self.augment = BatchAugment(augment, seed=seed, history_dropout=float(history_dropout))
         self.sampling = dict(sampling) if sampling else None
         check_sampling(self.sampling)  # unknown events / bad weights fail here, before any loading
         self.card = read_card(self.path)
@@ -87,9 +102,26 @@ class DemoDataModule(L.LightningDataModule):
 
     @classmethod
     def from_cfg(cls, cfg: Mapping[str, Any]) -> DemoDataModule:
-        """Builds from a ``conf/data/*.yaml`` mapping (its ``generate:`` section is ignored here)."""
+        """Builds from a ``conf/data/*.yaml`` mapping (its ``generate:`` section is ignored here) and
+        runs :meth:`check_windows`, so ``mtlfd-train`` refuses a ``data.history`` that no episode
+        holds before any work (built directly, the module checks it in :meth:`setup`)."""
         kwargs = {k: v for k, v in dict(cfg).items() if k != "generate"}
-        return cls(**kwargs)
+        datamodule = cls(**kwargs)
+        datamodule.check_windows()
+        return datamodule
+
+    def check_windows(self) -> None:
+        """Checks from the episode lengths alone (no frame is read) that training and validation
+        each get at least one window of ``history`` frames.
+
+        Raises:
+            DatasetError: one sentence naming ``data.history`` (:func:`~mtlfd.data.windows.split_windows`).
+        """
+        if self.val_path is None:
+            check_windows(self.path, self.history, self.val_fraction)
+        else:
+            check_windows(self.path, self.history, 0.0)
+            check_windows(self.val_path, self.history, 0.0)
 
     def setup(self, stage: str | None = None) -> None:
         """Decodes the dataset into memory once and builds the window datasets (idempotent)."""

@@ -73,6 +73,56 @@ def window_ends(segments: Sequence[range], history: int) -> np.ndarray:
     return np.concatenate(ends).astype(np.int64) if ends else np.zeros(0, np.int64)
 
 
+def split_windows(
+    starts: np.ndarray, history: int, val_fraction: float, path: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The current-frame indices of the training and validation windows of episodes laid end to end.
+
+    It needs the episode offsets only, so a config is checked against a dataset before any frame is
+    decoded. Episodes shorter than ``history`` give no window; only a dataset where *no* window fits
+    is refused.
+
+    Args:
+        starts: (E+1,) frame offsets of the episodes (as from ``DemoStore.load``).
+        history: frames per window.
+        val_fraction: share of all frames held out at the end of the time axis, in [0, 1).
+        path: the dataset, as the error names it.
+
+    Returns:
+        ``(train_ends, val_ends)``, as from :func:`window_ends`.
+
+    Raises:
+        DatasetError: one sentence naming ``data.history``: no training window fits in any episode,
+            or (``val_fraction > 0``) none fits in the held-out frames.
+    """
+    train, val = split_segments(starts, val_fraction)
+    train_ends, val_ends = window_ends(train, history), window_ends(val, history)
+    if len(train_ends) == 0:
+        cut = " before the validation cut" if val_fraction > 0 else ""
+        raise DatasetError(
+            f"data.history={history}: {path} has no training window of {history} frames (its longest "
+            f"episode{cut} has {max(map(len, train), default=0)}); lower data.history or generate "
+            "longer episodes"
+        )
+    if val_fraction > 0 and len(val_ends) == 0:
+        raise DatasetError(
+            f"data.history={history}: data.val_fraction={val_fraction} holds out no {history} "
+            f"consecutive frames of one episode of {path} (at most {max(map(len, val), default=0)}); "
+            "raise data.val_fraction or lower data.history"
+        )
+    return train_ends, val_ends
+
+
+def check_windows(path: str, history: int, val_fraction: float) -> None:
+    """:func:`split_windows` on the episode lengths of ``path`` alone (no frame or label is read).
+
+    Raises:
+        DatasetError: an unreadable dataset, or the :func:`split_windows` sentence.
+    """
+    lengths = list(DemoStore(path).lengths().values())
+    split_windows(np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64), history, val_fraction, path)
+
+
 class WindowDataset(Dataset):
     """Windows of ``history`` frames (oldest first) with the labels of the last frame.
 
@@ -190,11 +240,13 @@ def load_windows(
     """Opens the dataset at ``path`` and builds the training and validation window datasets.
 
     Raises:
-        DatasetError: if the dataset is unreadable, or too short for one window of ``history`` frames.
+        DatasetError: if the dataset is unreadable, or too short for one window of ``history`` frames
+            (checked before any frame is decoded).
         NonFiniteError: if a label holds a NaN or an infinity, naming the episode and the array.
     """
     store = DemoStore(path)
     labels, starts, ids = load_labels(store)
+    train_ends, val_ends = split_windows(starts, history, val_fraction, path)  # before any frame
     height, width = store.image_shape()
     frame_bytes = int(starts[-1]) * height * width * 3
     frames: np.ndarray | ZarrFrames
@@ -202,14 +254,6 @@ def load_windows(
         frames = store.load(["rgb"])[0]["rgb"]
     else:
         frames = ZarrFrames(store, starts)
-    train, val = split_segments(starts, val_fraction)
-    train_ends, val_ends = window_ends(train, history), window_ends(val, history)
-    if len(train_ends) == 0:
-        raise DatasetError(f"{path} has no training window of {history} frames; generate longer episodes")
-    if val_fraction > 0 and len(val_ends) == 0:
-        raise DatasetError(
-            f"{path}: val_fraction={val_fraction} holds out fewer than history={history} frames; raise it"
-        )
     return (
         WindowDataset(frames, labels, train_ends, history, ids),
         WindowDataset(frames, labels, val_ends, history, ids),
