@@ -230,6 +230,8 @@ def test_a_start_checkpoint_with_another_camera_is_refused(tmp_path: Path) -> No
     path = tmp_path / "start.ckpt"
     trainer.save_checkpoint(path)
     check_start_checkpoint(str(path), {"width": 64, "height": 36, "fov_deg": 100.0})  # its own camera: fine
+    with pytest.raises(CheckpointError, match="trained on windows of 2 frames, not the 6 of the rollouts"):
+        check_start_checkpoint(str(path), {"width": 64, "height": 36, "fov_deg": 100.0}, history=6)
     with pytest.raises(CheckpointError, match="trained on 64x36 frames, not the 128x72 of the rollouts"):
         check_start_checkpoint(str(path), {"width": 128, "height": 72, "fov_deg": 100.0})
     ckpt = torch.load(path, weights_only=True)

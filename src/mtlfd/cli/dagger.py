@@ -45,13 +45,15 @@ def preflight(cfg: DictConfig) -> None:
             if len(SUITES.build(composed["suite"], sim=composed["sim"])) == 0:
                 raise ValueError(f"dagger.select.suites.{name} has no episodes")
     if settings.start:
-        check_start_checkpoint(settings.start, sim["sensors"]["rgb"])
+        history = int(cfg.data.history) if settings.mode == "finetune" else None
+        check_start_checkpoint(settings.start, sim["sensors"]["rgb"], history)
 
 
-def check_start_checkpoint(checkpoint: str, camera: Mapping[str, Any]) -> None:
+def check_start_checkpoint(checkpoint: str, camera: Mapping[str, Any], history: int | None = None) -> None:
     """A start checkpoint must have been trained on what the rollouts record: the camera
     ``sim.sensors.rgb`` (size, FOV), this dataset schema and its affordance columns, since training
-    continues from it on the aggregate.
+    continues from it on the aggregate; with ``history`` (``dagger.mode=finetune``, where the next
+    iteration starts from its weights) also on windows of ``data.history`` frames.
 
     Raises:
         CheckpointError: an unreadable checkpoint, or the first mismatch in one sentence.
@@ -62,7 +64,9 @@ def check_start_checkpoint(checkpoint: str, camera: Mapping[str, Any]) -> None:
     from mtlfd.names import AFFORDANCES
 
     trained = DataSpec.from_dict(load_checkpoint(checkpoint)["hyper_parameters"].get("data_spec"))
-    recorded = replace(DataSpec.from_camera(camera), affordances=AFFORDANCES, schema_version=SCHEMA_VERSION)
+    recorded = replace(
+        DataSpec.from_camera(camera), history=history, affordances=AFFORDANCES, schema_version=SCHEMA_VERSION
+    )
     problem = trained.mismatch(recorded, f"dagger.start={checkpoint}", "the rollouts")
     if problem:
         raise CheckpointError(f"{problem} (they record sim.sensors.rgb in this mtlfd's dataset schema)")
