@@ -17,8 +17,10 @@ task_name: dagger
 dagger:
   # beta_k = probability that a step executes the expert's action in iteration k's rollouts; beta[0]
   # must be 1 (iteration 0 = the DART demonstrations), so the run has len(beta) iterations
-  # (3 DAgger iterations: with 2, one training seed of three still left the road in 13 of 18 episodes)
+  # (3 DAgger iterations: with 2, one training seed of three still left the road in 13 of 18 episodes).
+  # beta: lbc = Learning by Cheating's schedule, 1 then 0.5 * 0.95^k, for dagger.iterations iterations
   beta: [1.0, 0.5, 0.0, 0.0]
+  iterations: null  # with beta: lbc, the run's iterations (iteration 0 included); null with a list
   steps: [1200, 600, 600, 600]  # optimizer steps per iteration (one value = the same for all)
   episodes: 12  # rollouts recorded per iteration k >= 1
   max_frames: ${data.generate.max_frames}
@@ -38,3 +40,10 @@ dagger:
   # {first: K, suites: {name: [mtlfd-evaluate overrides], ...}}: iterations K.. are scored closed-loop on
   # those suites (seeds the final evaluation does not use) and the one with the most successes ships
   select: null
+  # LBC-style options (docs/dagger.md, "LBC-style options"), all off (null):
+  # seconds before a collision whose frames a collision rollout leaves out of the aggregate (LBC: 0.5)
+  drop_before_collision_s: null
+  # w: a frame is drawn for training with weight 1 + w * |policy brake - expert brake|
+  disagreement_weight: null
+  # share of each iteration's rollouts driven in the traffic of the suite's traffic cells
+  traffic_share: null

@@ -3,7 +3,8 @@
 At every recorded frame the policy sees the camera observation (its frame history stays continuous
 whoever drives) and proposes controls. With probability ``beta`` the expert's clean action is executed
 instead (Ross et al., 2011: beta_0 = 1 is pure demonstration, beta = 0 pure on-policy). The recorded
-label is always the expert's clean action, whatever was executed.
+label is always the expert's clean action, whatever was executed; the policy's proposal is kept for
+every frame too, so its disagreement with the expert is known where the expert drove as well.
 
 Safety (SafeDAgger-style, Zhang & Cho 2017): a rollout that has drifted out of its lane, stalls
 where the expert would drive, or (optionally) keeps rolling where the expert brakes hard gains
@@ -75,6 +76,8 @@ class MixingActor:
     Attributes:
         stats: per-episode counts, stored in the episode's attributes: ``policy_frames``,
             ``expert_frames``, ``takeovers`` and ``takeover_reasons``.
+        proposals: the policy's proposed (3,) controls of every frame of the episode, whoever drove
+            (stored with the rollout, :data:`mtlfd.dagger.collect.POLICY_CONTROLS`).
     """
 
     def __init__(self, policy: Any, beta: float, safety: Safety | None = None, rng_seed: int = 0) -> None:
@@ -82,6 +85,7 @@ class MixingActor:
             raise ValueError(f"beta must be in [0, 1], got {beta}")
         self.policy, self.beta, self.safety, self.rng_seed = policy, float(beta), safety, rng_seed
         self.stats: dict[str, Any] = {}
+        self.proposals: list[np.ndarray] = []
 
     def reset(self, env: Any, seed: int) -> None:
         """Starts an episode: fresh policy history, coin flips seeded by the episode seed."""
@@ -91,6 +95,7 @@ class MixingActor:
         self.stalled_s = 0.0
         self.late_brake_s = 0.0
         self.stats = {"policy_frames": 0, "expert_frames": 0, "takeovers": 0, "takeover_reasons": {}}
+        self.proposals = []
 
     def _takeover_reason(self, clean: np.ndarray, proposed: np.ndarray, world: Any, dt: float) -> str | None:
         """Why the expert should take the wheel now (``None``: the policy keeps driving)."""
@@ -116,6 +121,7 @@ class MixingActor:
     ) -> tuple[np.ndarray, bool]:
         """The executed controls and True when they are the policy's (stored as the frame's ``noise``)."""
         proposed = np.asarray(self.policy.act(obs), np.float32)  # always: keeps the frame history whole
+        self.proposals.append(proposed)
         expert_turn = self.rng.random() < self.beta
         if self.takeover_left_s > 0.0:
             self.takeover_left_s -= dt

@@ -9,18 +9,20 @@ Layout of a DAgger run folder::
 Both are ordinary datasets (card, ``episodes/ep_*``), so ``mtlfd-dataset info RUN/data`` covers
 every source. Rollout episode ``j`` of iteration ``k`` is stored as index ``k * INDEX_STRIDE + j``
 with seed ``seed_base + k * INDEX_STRIDE + j``; its attributes say ``source: dagger``, the iteration,
-beta, the hash of the checkpoint that drove and how often the expert took over. Episodes are written
-atomically by :func:`mtlfd.data.store.write_episode`, so a killed collection keeps every finished
-rollout and a rerun writes only the missing ones.
+beta, the hash of the checkpoint that drove, how often the expert took over and the traffic it drove
+in. Besides the schema's arrays a rollout holds :data:`POLICY_CONTROLS`, the policy's proposal at
+every frame. Episodes are written atomically by :func:`mtlfd.data.store.write_episode`, so a killed
+collection keeps every finished rollout and a rerun writes only the missing ones.
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -33,6 +35,12 @@ from mtlfd.data import store
 INDEX_STRIDE: int = 10_000
 #: Card keys copied from the demonstrations' card: the aggregate is "made like" them.
 _IDENTITY = ("sim", "base_seed", "annotators", "max_frames", "frame_rate_hz", "noise", "generator")
+#: The extra array of a rollout episode: the policy's proposed (T, 3) steer/throttle/brake at every
+#: frame, whoever drove (``executed`` holds it only where the policy drove). Not in ``schema.ARRAYS``:
+#: the demonstrations have no policy; :func:`mtlfd.data.store.write_episode` stores extra arrays as is.
+POLICY_CONTROLS: str = "policy_controls"
+
+log = logging.getLogger(__name__)
 
 
 def checkpoint_hash(path: str | Path) -> str:
@@ -89,6 +97,48 @@ def prepare(run: str | Path, demos: str | Path, val_fraction: float) -> tuple[Pa
 
 
 @dataclass(frozen=True)
+class TrafficCell:
+    """The traffic of one of the suite's traffic cells in its training town (``dagger.traffic_share``).
+
+    Attributes:
+        tier: the traffic tier's name (``regular``, ``paper``, ...).
+        n_vehicles: NPC vehicles the tier puts there.
+        n_pedestrians: pedestrians the tier puts there.
+    """
+
+    tier: str
+    n_vehicles: int
+    n_pedestrians: int
+
+    def sim(self, base: Mapping[str, Any]) -> dict[str, Any]:
+        """``base`` (the demonstrations' sim config) with this cell's traffic."""
+        return {**base, "n_vehicles": self.n_vehicles, "n_pedestrians": self.n_pedestrians}
+
+
+def traffic_cells(rows: Sequence[Mapping[str, Any]]) -> tuple[TrafficCell, ...]:
+    """The traffic cells of a suite: its tiers that put any agent in its first town (the training layout).
+
+    Args:
+        rows: the suite's resolved traffic (:attr:`mtlfd.eval.suites.Suite.traffic`: per town and tier
+            ``town``, ``traffic``, ``n_vehicles``, ``n_pedestrians``; a count is ``None`` where neither
+            the tier nor the sim config sets it, so the simulator's default holds).
+    """
+    from mtlfd.sim.config import SimConfig
+
+    def count(row: Mapping[str, Any], key: str) -> int:
+        return int(getattr(SimConfig, key) if row[key] is None else row[key])
+
+    if not rows:  # a suite built without mtlfd.eval.suites.build_suite resolves no traffic
+        return ()
+    cells = [
+        TrafficCell(str(r["traffic"]), count(r, "n_vehicles"), count(r, "n_pedestrians"))
+        for r in rows
+        if r["town"] == rows[0]["town"]
+    ]
+    return tuple(c for c in cells if c.n_vehicles or c.n_pedestrians)
+
+
+@dataclass(frozen=True)
 class RolloutPlan:
     """The rollouts of one DAgger iteration.
 
@@ -100,6 +150,10 @@ class RolloutPlan:
         seed_base: rollout seeds are ``seed_base + index`` (kept apart from demonstration seeds).
         max_frames: cap on frames per rollout.
         safety: ``Safety`` settings as a mapping (``None``: no takeovers).
+        drop_before_collision_s: seconds of a collision rollout's last frames left out (``None``: none).
+        traffic: the traffic cells that the first ``traffic_episodes`` rollouts take in turn.
+        traffic_episodes: how many of the rollouts drive in ``traffic``; the rest in the
+            demonstrations' traffic.
     """
 
     iteration: int
@@ -109,10 +163,22 @@ class RolloutPlan:
     seed_base: int
     max_frames: int | None
     safety: Mapping[str, Any] | None
+    drop_before_collision_s: float | None = None
+    traffic: tuple[TrafficCell, ...] = ()
+    traffic_episodes: int = 0
+
+    def __post_init__(self) -> None:
+        if self.traffic_episodes and not self.traffic:
+            raise ValueError(f"{self.traffic_episodes} traffic rollouts need at least one traffic cell")
 
     def indices(self) -> list[int]:
         """The dataset indices of this iteration's rollouts."""
         return [self.iteration * INDEX_STRIDE + j for j in range(self.episodes)]
+
+    def traffic_of(self, index: int) -> TrafficCell | None:
+        """The traffic cell rollout ``index`` drives in; ``None``: the demonstrations' traffic."""
+        j = index - self.iteration * INDEX_STRIDE
+        return self.traffic[j % len(self.traffic)] if j < self.traffic_episodes else None
 
 
 def iteration_episodes(root: str | Path, iteration: int) -> dict[int, Path]:
@@ -149,28 +215,68 @@ def record_rollout(
 ) -> int:
     """Drives rollout ``index`` with the worker's policy, labels it with the expert and writes it.
 
+    With ``plan.drop_before_collision_s`` set, a rollout that ends in a collision is written without
+    its last ``round(drop_before_collision_s * sim.record_hz)`` frames (its attribute
+    ``dropped_before_collision`` says how many; 0 for other rollouts). A rollout that would keep no
+    frame is not written at all, so a resumed collection records it again (with the same result).
+
     Returns:
-        Its frame count.
+        Its frame count as written (0: not written).
     """
     from mtlfd.dagger.actor import MixingActor, Safety
     from mtlfd.data.generate import record_episode
+    from mtlfd.sim.config import SimConfig
 
     if _Worker.policy is None:
         _init_worker(plan.checkpoint)
     seed = plan.seed_base + index
+    traffic = plan.traffic_of(index)
+    sim = sim_cfg if traffic is None else traffic.sim(sim_cfg)
     safety = Safety(**plan.safety) if plan.safety is not None else None
     actor = MixingActor(_Worker.policy, plan.beta, safety, rng_seed=plan.iteration)
-    arrays, attrs = record_episode(sim_cfg, seed, plan.max_frames, annotators, actor=actor)
+    arrays, attrs = record_episode(sim, seed, plan.max_frames, annotators, actor=actor)
+    arrays[POLICY_CONTROLS] = np.stack(actor.proposals)
     attrs.update(
         source="dagger",
         iteration=plan.iteration,
         beta=plan.beta,
         checkpoint_sha256=digest,
         index=index,
+        traffic=None if traffic is None else asdict(traffic),
         **actor.stats,
     )
+    if plan.drop_before_collision_s is not None:
+        collided = attrs["done_reason"] == "collision"
+        frames = (
+            round(plan.drop_before_collision_s * SimConfig.from_mapping(sim).record_hz) if collided else 0
+        )
+        arrays, attrs = drop_last(arrays, attrs, frames)
+    if len(arrays["speed"]) == 0:
+        log.info("rollout %d (seed %d) left no frame before its collision; not written", index, seed)
+        return 0
     store.write_episode(root, index, arrays, attrs)
     return len(arrays["speed"])
+
+
+def drop_last(
+    arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any], frames: int
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The episode without its last ``frames`` frames (all of them if it is shorter).
+
+    The attributes record ``dropped_before_collision`` and count the kept frames only:
+    ``policy_frames``, ``expert_frames`` and ``noise_fraction`` (takeovers stay as they happened).
+    """
+    total = len(arrays["speed"])
+    keep = max(total - frames, 0)
+    kept = {key: value[:keep] for key, value in arrays.items()}
+    policy = int(np.count_nonzero(kept["noise"]))
+    counts = {
+        "dropped_before_collision": total - keep,
+        "policy_frames": policy,
+        "expert_frames": keep - policy,
+        "noise_fraction": policy / keep if keep else 0.0,
+    }
+    return kept, {**attrs, **counts}
 
 
 def collect(root: str | Path, plan: RolloutPlan, workers: int = 1, progress: bool = True) -> dict[str, int]:

@@ -8,6 +8,13 @@ new policy closed-loop on the suite. After the last iteration the run ships one 
 ``RUN/policy.ckpt``: the last iteration's, or with ``dagger.select`` the one that drives best on the
 selection suites (:mod:`mtlfd.dagger.select`), and scores it on the suite.
 
+Four options, all off by default, run DAgger as Learning by Cheating does (Chen et al., 2019;
+``docs/dagger.md``, "LBC-style options"): LBC's beta schedule (``dagger.beta: lbc``,
+:func:`lbc_beta`), collision tails left out of the aggregate (``dagger.drop_before_collision_s``),
+sampling by policy-expert brake disagreement (``dagger.disagreement_weight``,
+:mod:`mtlfd.dagger.weights`) and a share of the rollouts driven in the suite's traffic
+(``dagger.traffic_share``).
+
 Every phase leaves its result on disk and is skipped when its result is there, so a killed run
 continues where it stopped when the same command is run again on the same run folder:
 
@@ -27,7 +34,7 @@ import functools
 import json
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +44,7 @@ from omegaconf import DictConfig, OmegaConf
 from mtlfd.dagger import collect
 from mtlfd.dagger import select as selection
 from mtlfd.dagger.actor import Safety
+from mtlfd.data.sampling import DISAGREEMENT
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +52,37 @@ log = logging.getLogger(__name__)
 MODES: tuple[str, ...] = ("finetune", "retrain")
 #: Which checkpoint of an iteration drives the next rollouts and is evaluated.
 DRIVE_CHECKPOINTS: tuple[str, ...] = ("last", "best")
+#: ``dagger.beta: lbc``: Learning by Cheating's schedule (:func:`lbc_beta`), for ``dagger.iterations``.
+LBC_SCHEDULE: str = "lbc"
+#: Settings read by :meth:`DaggerConfig.from_mapping` that are not kept (``iterations`` sizes the
+#: ``lbc`` schedule, which then is ``beta``).
+_INPUT_ONLY: frozenset[str] = frozenset({"iterations"})
+
+
+def lbc_beta(iterations: int, decay: float = 0.95) -> tuple[float, ...]:
+    """beta_k of Learning by Cheating's DAgger (Chen et al., 2019) for a run of ``iterations``.
+
+    The schedule asked for is ``0.5 + 0.5 * (1 - 0.95**k)``. LBC's code
+    (``training/train_image_phase2.py``, ``get_control``) computes exactly that, per rollout
+    ``episode``, as the probability that a frame executes the *image policy's* control, the privileged
+    teacher's otherwise (its docstring: "lim P(control=agent_control|episode) = 1"). Our beta is the
+    *expert's* share, so the formula is taken as LBC uses it, the policy's share:
+    beta_k = 1 - (0.5 + 0.5 * (1 - 0.95**k)) = 0.5 * 0.95**k, which falls from 0.475 at k = 1 towards
+    0. Read as the expert's share, the formula would give the wheel back to the expert each
+    iteration (beta -> 1), the reverse of both LBC and DAgger. Iteration 0 stays 1 (the
+    demonstrations). LBC counts its rollouts from ``episode`` 0 (a policy share of 0.5); here ``k``
+    is the DAgger iteration, so the first rollouts (k = 1) have a policy share of 0.525. Like LBC's,
+    the coin is flipped per frame (:class:`mtlfd.dagger.actor.MixingActor`).
+
+    Args:
+        iterations: the run's iterations, iteration 0 included (``len(beta)``).
+        decay: LBC's ``beta`` argument of ``get_control`` (0.95).
+
+    Returns:
+        ``iterations`` values, the first 1.0.
+    """
+    policy_share = [0.5 + 0.5 * (1.0 - decay**k) for k in range(1, iterations)]
+    return (1.0, *(1.0 - p for p in policy_share))
 
 
 @dataclass(frozen=True)
@@ -64,6 +103,15 @@ class DaggerConfig:
         evaluate: score every iteration closed-loop on the suite (else only the shipped one).
         start: a trained checkpoint used as iteration 0's policy instead of training one.
         select: which iteration to ship (``None``: the last; see :mod:`mtlfd.dagger.select`).
+        drop_before_collision_s: in a rollout that ends in a collision, the frames of its last that
+            many seconds are not added to the aggregate (LBC drops them: no expert label recovers
+            from them); ``None`` keeps every frame.
+        disagreement_weight: ``w``: a rollout frame is drawn for training with weight
+            ``1 + w * |policy brake - expert brake|`` (:mod:`mtlfd.dagger.weights`); ``None``: no such
+            weighting.
+        traffic_share: the share of each iteration's rollouts driven in the traffic of the suite's
+            traffic cells (:func:`mtlfd.dagger.collect.traffic_cells`); ``None``: every rollout drives
+            in the demonstrations' traffic.
     """
 
     beta: tuple[float, ...]
@@ -78,6 +126,9 @@ class DaggerConfig:
     evaluate: bool = True
     start: str | None = None
     select: selection.SelectConfig | None = None
+    drop_before_collision_s: float | None = None
+    disagreement_weight: float | None = None
+    traffic_share: float | None = None
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> DaggerConfig:
@@ -87,17 +138,11 @@ class DaggerConfig:
             ValueError: one sentence naming the key, the value and what is allowed.
         """
         cfg = dict(cfg)
-        known = set(cls.__dataclass_fields__)
+        known = set(cls.__dataclass_fields__) | _INPUT_ONLY
         unknown = sorted(set(cfg) - known)
         if unknown:
             raise ValueError(f"unknown dagger settings {unknown}; valid: {', '.join(sorted(known))}")
-        beta = tuple(float(b) for b in _as_list(cfg["beta"]))
-        if not beta or any(not 0.0 <= b <= 1.0 for b in beta):
-            raise ValueError(f"dagger.beta={list(beta)} must be a non-empty list of values in [0, 1]")
-        if beta[0] != 1.0:
-            raise ValueError(
-                f"dagger.beta[0]={beta[0]} must be 1.0: iteration 0 is the expert's demonstrations"
-            )
+        beta = _beta(cfg["beta"], cfg.get("iterations"))
         steps = tuple(int(s) for s in _as_list(cfg["steps"]))
         if len(steps) == 1:
             steps = steps * len(beta)
@@ -130,7 +175,61 @@ class DaggerConfig:
             evaluate=bool(cfg.get("evaluate", True)),
             start=str(start) if start else None,
             select=selection.SelectConfig.from_mapping(cfg.get("select"), len(beta)),
+            drop_before_collision_s=_optional_number(
+                cfg, "drop_before_collision_s", ">= 0", lambda v: v >= 0
+            ),
+            disagreement_weight=_optional_number(cfg, "disagreement_weight", "> 0", lambda v: v > 0),
+            traffic_share=_optional_number(cfg, "traffic_share", "in [0, 1]", lambda v: 0 <= v <= 1),
         )
+
+
+def _beta(value: Any, iterations: Any) -> tuple[float, ...]:
+    """``dagger.beta`` as one value per iteration: a list (or one value) as given, or ``lbc``
+    expanded to ``dagger.iterations`` values.
+
+    Raises:
+        ValueError: one sentence naming the key, the value and what is allowed.
+    """
+    if isinstance(value, str):
+        if value != LBC_SCHEDULE:
+            raise ValueError(f"dagger.beta={value!r} must be a list of values in [0, 1] or '{LBC_SCHEDULE}'")
+        if iterations is None or int(iterations) < 1:
+            raise ValueError(
+                f"dagger.beta={LBC_SCHEDULE} needs dagger.iterations >= 1 (iteration 0 included), "
+                f"got {iterations}"
+            )
+        return lbc_beta(int(iterations))
+    beta = tuple(float(b) for b in _as_list(value))
+    if not beta or any(not 0.0 <= b <= 1.0 for b in beta):
+        raise ValueError(f"dagger.beta={list(beta)} must be a non-empty list of values in [0, 1]")
+    if beta[0] != 1.0:
+        raise ValueError(f"dagger.beta[0]={beta[0]} must be 1.0: iteration 0 is the expert's demonstrations")
+    if iterations is not None and int(iterations) != len(beta):
+        raise ValueError(
+            f"dagger.iterations={iterations} disagrees with the {len(beta)} values of dagger.beta; "
+            f"set it to null or use dagger.beta={LBC_SCHEDULE}"
+        )
+    return beta
+
+
+def _optional_number(
+    cfg: Mapping[str, Any], key: str, allowed: str, ok: Callable[[float], bool]
+) -> float | None:
+    """``dagger.<key>`` as a float, ``None`` when unset or null.
+
+    Raises:
+        ValueError: ``dagger.<key> must be <allowed> or null, got <value>`` (also for NaN and non-numbers).
+    """
+    value = cfg.get(key)
+    if value is None:
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if not (math.isfinite(number) and ok(number)):
+        raise ValueError(f"dagger.{key} must be {allowed} or null, got {value}")
+    return number
 
 
 def _as_list(value: Any) -> list[Any]:
@@ -153,6 +252,27 @@ class DaggerRun:
         self.progress = progress
         self.settings = DaggerConfig.from_mapping(OmegaConf.to_container(cfg.dagger, resolve=True))
         self.rows: list[dict[str, Any]] = []
+        self.traffic = () if self.settings.traffic_share is None else self._traffic_cells()
+
+    def _traffic_cells(self) -> tuple[collect.TrafficCell, ...]:
+        """The suite's traffic cells that ``dagger.traffic_share`` drives in, checked before any work.
+
+        Raises:
+            ValueError: the suite drives no traffic in its training town.
+        """
+        from mtlfd.registries import SUITES
+
+        suite = SUITES.build(
+            OmegaConf.to_container(self.cfg.suite, resolve=True),
+            sim=OmegaConf.to_container(self.cfg.sim, resolve=True),
+        )
+        cells = collect.traffic_cells(suite.traffic)
+        if not cells:
+            raise ValueError(
+                f"dagger.traffic_share={self.settings.traffic_share} needs a suite cell with traffic, but "
+                f"suite '{suite.name}' drives none in its training town"
+            )
+        return cells
 
     # ---- paths ------------------------------------------------------------------------------------
     def iteration_dir(self, k: int) -> Path:
@@ -175,10 +295,11 @@ class DaggerRun:
         demos = ensure_dataset(data, sim, progress=self.progress) if data.get("generate") else data["path"]
         return collect.prepare(self.run, demos, float(data["val_fraction"]))
 
-    def rollouts(self, k: int, data_dir: Path) -> None:
-        """Records iteration ``k``'s rollouts with iteration ``k-1``'s policy (skips finished ones)."""
+    def plan(self, k: int) -> collect.RolloutPlan:
+        """What iteration ``k``'s rollouts are: iteration ``k-1``'s policy drives with ``beta[k]``; the
+        first ``round(traffic_share * episodes)`` drive in the suite's traffic cells."""
         s = self.settings
-        plan = collect.RolloutPlan(
+        return collect.RolloutPlan(
             iteration=k,
             beta=s.beta[k],
             episodes=s.episodes,
@@ -186,11 +307,18 @@ class DaggerRun:
             seed_base=s.seed_base,
             max_frames=s.max_frames,
             safety=None if s.safety is None else vars(s.safety),
+            drop_before_collision_s=s.drop_before_collision_s,
+            traffic=self.traffic,
+            traffic_episodes=0 if s.traffic_share is None else math.floor(s.traffic_share * s.episodes + 0.5),
         )
-        collect.collect(data_dir, plan, workers=s.workers, progress=self.progress)
+
+    def rollouts(self, k: int, data_dir: Path) -> None:
+        """Records iteration ``k``'s rollouts with iteration ``k-1``'s policy (skips finished ones)."""
+        collect.collect(data_dir, self.plan(k), workers=self.settings.workers, progress=self.progress)
 
     def train_cfg(self, k: int, data_dir: Path, val_dir: Path) -> DictConfig:
-        """The train config of iteration ``k``: the aggregate, the fixed validation set, its own folder."""
+        """The train config of iteration ``k``: the aggregate, the fixed validation set, its own folder
+        (and from k = 1, with ``dagger.disagreement_weight``, the disagreement in ``data.sampling``)."""
         s = self.settings
         cfg = copy.deepcopy(self.cfg)
         OmegaConf.set_struct(cfg, False)
@@ -199,6 +327,8 @@ class DaggerRun:
         out = self.iteration_dir(k) / "train"
         cfg.paths.output_dir = str(out)
         cfg.data.path, cfg.data.val_path, cfg.data.generate = str(data_dir), str(val_dir), None
+        if k > 0 and s.disagreement_weight is not None:  # iteration 0 has no rollouts to weigh
+            cfg.data.sampling = {**(cfg.data.sampling or {}), DISAGREEMENT: s.disagreement_weight}
         cfg.trainer.max_steps = s.steps[k]
         cfg.trainer.val_check_interval = min(int(cfg.trainer.val_check_interval), s.steps[k])
         cfg.ckpt_path = "last"
@@ -209,13 +339,18 @@ class DaggerRun:
 
     def train(self, k: int, data_dir: Path, val_dir: Path) -> dict[str, Any]:
         """Trains iteration ``k`` (resuming a killed one); returns its ``summary.json``."""
+        from mtlfd.dagger.weights import AggregateDataModule
         from mtlfd.training.train import train
 
         if k == 0 and self.settings.start:
             return {"last_checkpoint": self.settings.start}
         summary = self.iteration_dir(k) / "train" / "summary.json"
         if not summary.is_file():
-            train(self.train_cfg(k, data_dir, val_dir))
+            cfg = self.train_cfg(k, data_dir, val_dir)
+            datamodule = None  # train() builds the stock one from cfg.data
+            if DISAGREEMENT in (cfg.data.get("sampling") or {}):
+                datamodule = AggregateDataModule.from_cfg(OmegaConf.to_container(cfg.data, resolve=True))
+            train(cfg, datamodule=datamodule)
         return json.loads(summary.read_text())
 
     def evaluate(self, k: int | None) -> dict[str, Any]:

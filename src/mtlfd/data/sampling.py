@@ -14,6 +14,12 @@ turn     the ``turn_left`` or ``turn_right`` primitive
 halt     the ``halt`` primitive
 brake    the expert brakes: brake > 0.1
 ======== ==================================================================================
+
+One weight is continuous rather than an event: ``brake_disagreement: w`` (:data:`DISAGREEMENT`)
+gives a window ``1 + w * d``, ``d`` being its current frame's ``|policy brake - expert brake|``. No
+dataset holds ``d``: DAgger adds it to the training labels of its aggregate
+(``dagger.disagreement_weight``, :mod:`mtlfd.dagger.weights`), 0 on the demonstrations. With events
+set too, a window takes the larger of the two weights.
 """
 
 from __future__ import annotations
@@ -40,6 +46,10 @@ EVENTS: dict[str, Callable[[Mapping[str, np.ndarray]], np.ndarray]] = {
     "brake": lambda labels: np.asarray(labels["controls"])[:, BRAKE] > 0.1,
 }
 
+#: The continuous weight's key in ``data.sampling`` and in the labels: per-frame
+#: ``|policy brake - expert brake|`` in [0, 1], which only DAgger's aggregate carries.
+DISAGREEMENT: str = "brake_disagreement"
+
 
 def check_sampling(sampling: Mapping[str, float] | None) -> None:
     """Checks a ``data.sampling`` mapping.
@@ -48,8 +58,10 @@ def check_sampling(sampling: Mapping[str, float] | None) -> None:
         ValueError: an unknown event (listing the valid ones) or a weight that is not > 0.
     """
     for event, weight in (sampling or {}).items():
-        if event not in EVENTS:
-            raise ValueError(f"data.sampling: unknown event '{event}'; valid: {', '.join(EVENTS)}")
+        if event not in EVENTS and event != DISAGREEMENT:
+            raise ValueError(
+                f"data.sampling: unknown event '{event}'; valid: {', '.join(EVENTS)}, {DISAGREEMENT}"
+            )
         if not float(weight) > 0:
             raise ValueError(f"data.sampling.{event}={weight} must be > 0")
 
@@ -60,23 +72,32 @@ def window_weights(
     """Sampling weight of each window (by its current frame ``ends[i]``), for a WeightedRandomSampler.
 
     Args:
-        labels: per-frame label arrays (``speed``, ``controls``, ``primitives``, ...).
+        labels: per-frame label arrays (``speed``, ``controls``, ``primitives``, ...; with
+            :data:`DISAGREEMENT` in ``sampling``, that array too).
         ends: current-frame index of every window.
         sampling: ``{event: weight}``; ``None`` or empty gives uniform weights.
 
     Returns:
-        (len(ends),) float64 weights, each >= 1 (1 = no event).
+        (len(ends),) float64 weights, each >= 1 (1 = no event, no disagreement).
 
     Raises:
-        ValueError: see :func:`check_sampling`.
+        ValueError: see :func:`check_sampling`; or :data:`DISAGREEMENT` asked of labels without it.
     """
     check_sampling(sampling)
     weights = np.ones(len(ends), np.float64)
     if not sampling or len(ends) == 0:
         return weights
+    if DISAGREEMENT in sampling and DISAGREEMENT not in labels:
+        raise ValueError(
+            f"data.sampling.{DISAGREEMENT} needs the policy's brake of every frame, which only DAgger's "
+            "aggregate carries; set dagger.disagreement_weight instead"
+        )
     current = {key: np.asarray(value)[ends] for key, value in labels.items()}
     for event, weight in sampling.items():
-        weights = np.where(EVENTS[event](current), np.maximum(weights, float(weight)), weights)
+        if event == DISAGREEMENT:
+            weights = np.maximum(weights, 1.0 + float(weight) * np.abs(current[DISAGREEMENT]))
+        else:
+            weights = np.where(EVENTS[event](current), np.maximum(weights, float(weight)), weights)
     return weights
 
 
