@@ -111,6 +111,23 @@ def test_a_bad_lbc_setting_stops_the_cli_before_any_work(
     assert not (tmp_path / "demos").exists()
 
 
+def test_a_traffic_share_without_a_traffic_cell_stops_the_cli_in_one_sentence(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from mtlfd.cli.dagger import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["dagger.traffic_share=0.5", "suite.cells=[[straight,empty]]",
+              f"hydra.run.dir={tmp_path / 'run'}", f"data.path={tmp_path / 'demos'}"])  # fmt: skip
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "mtlfd-dagger: dagger.traffic_share=0.5 needs a suite cell with traffic, but suite 'tiny' drives "
+        "none in its training town"
+    )
+    assert not (tmp_path / "demos").exists()
+
+
 # ---- 2. collision tails are not aggregated ---------------------------------------------------------
 @pytest.fixture(scope="module")
 def collisions(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:

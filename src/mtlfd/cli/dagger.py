@@ -27,7 +27,7 @@ def preflight(cfg: DictConfig) -> None:
         ValueError / KeyError / FileNotFoundError: one sentence (dagger settings, train config,
             suite, a start checkpoint that cannot drive the demonstrations' camera).
     """
-    from mtlfd.dagger.loop import DaggerConfig
+    from mtlfd.dagger.loop import DaggerConfig, traffic_share_cells
     from mtlfd.dagger.select import compose_suites
     from mtlfd.plugins import load_all
     from mtlfd.registries import SUITES
@@ -40,6 +40,7 @@ def preflight(cfg: DictConfig) -> None:
     suite = SUITES.build(OmegaConf.to_container(cfg.suite, resolve=True), sim=sim)
     if len(suite) == 0:
         raise ValueError(f"suite '{suite.name}' has no episodes")
+    traffic_share_cells(settings.traffic_share, suite)
     if settings.select is not None:
         for name, composed in compose_suites(settings.select).items():
             if len(SUITES.build(composed["suite"], sim=composed["sim"])) == 0:

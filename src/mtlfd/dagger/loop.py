@@ -237,6 +237,21 @@ def _as_list(value: Any) -> list[Any]:
     return list(value) if isinstance(value, list | tuple) else [value]
 
 
+def traffic_share_cells(share: float | None, suite: Any) -> tuple[collect.TrafficCell, ...]:
+    """The cells of ``suite`` that ``dagger.traffic_share`` rollouts drive in, checked before any work.
+
+    Raises:
+        ValueError: a share is set but the suite drives no traffic in its training town.
+    """
+    cells = collect.traffic_cells(suite.traffic)
+    if share is not None and not cells:
+        raise ValueError(
+            f"dagger.traffic_share={share} needs a suite cell with traffic, but "
+            f"suite '{suite.name}' drives none in its training town"
+        )
+    return cells
+
+
 class DaggerRun:
     """One DAgger run in a folder (see the module docstring for what lies where).
 
@@ -255,24 +270,14 @@ class DaggerRun:
         self.traffic = () if self.settings.traffic_share is None else self._traffic_cells()
 
     def _traffic_cells(self) -> tuple[collect.TrafficCell, ...]:
-        """The suite's traffic cells that ``dagger.traffic_share`` drives in, checked before any work.
-
-        Raises:
-            ValueError: the suite drives no traffic in its training town.
-        """
+        """The suite's traffic cells that ``dagger.traffic_share`` drives in (:func:`traffic_share_cells`)."""
         from mtlfd.registries import SUITES
 
         suite = SUITES.build(
             OmegaConf.to_container(self.cfg.suite, resolve=True),
             sim=OmegaConf.to_container(self.cfg.sim, resolve=True),
         )
-        cells = collect.traffic_cells(suite.traffic)
-        if not cells:
-            raise ValueError(
-                f"dagger.traffic_share={self.settings.traffic_share} needs a suite cell with traffic, but "
-                f"suite '{suite.name}' drives none in its training town"
-            )
-        return cells
+        return traffic_share_cells(self.settings.traffic_share, suite)
 
     # ---- paths ------------------------------------------------------------------------------------
     def iteration_dir(self, k: int) -> Path:
