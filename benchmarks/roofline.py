@@ -11,9 +11,13 @@ Three measurements, each at every ``--threads`` count (1 and 2 by default: the 2
    ``torch.utils.flop_counter.FlopCounterMode`` (convolutions and matrix products; element-wise ops
    are not counted), and the training step's FLOPs counted over forward + backward (the frames need
    no gradient, so this is below the usual 3x forward estimate, which is reported beside it).
+   ``FlopCounterMode`` overcounts the backward of grouped (depthwise) convolutions by about their
+   group count (a 64-group 3x3 conv counts 66x its forward for forward + backward, not ~3x), so the
+   step's work is the counted figure capped at 3x forward: exact for plain convolutions, the usual
+   estimate for the MobileNet / EfficientNet / RegNet families.
 3. **The achieved rate.** The bare recipe step (forward, eq. 3 with the L2 term, backward, Adam; the
    loop of ``train_step.py``'s hand-written side, one prepared batch, no data path) per encoder; its
-   counted FLOPs / wall time, as a fraction of the square GEMM's and of the best recipe conv's rate.
+   work (above) / wall time, as a fraction of the square GEMM's and of the best recipe conv's rate.
 
     .venv/bin/python benchmarks/roofline.py                                  # every encoder, 1 and 2 threads
     .venv/bin/python benchmarks/roofline.py --encoders small_cnn small_cnn_s4 --threads 2 --steps 6
@@ -155,6 +159,12 @@ def count_flops(args: Any, encoder: str) -> dict[str, Any]:
     }
 
 
+def step_work(flops: dict[str, float]) -> float:
+    """A training step's GFLOPs: the counted forward + backward, capped at 3x forward (see the module
+    docstring: the counter overcounts the backward of grouped convolutions)."""
+    return min(flops["step_gflops_counted"], flops["step_gflops_3x_forward"])
+
+
 def measure_steps(args: Any, threads: int) -> dict[str, dict[str, float]]:
     """Median (wall, CPU) ms per bare training step of every encoder at ``threads``, interleaved."""
     harness.set_threads(threads)
@@ -188,7 +198,7 @@ def analyse(args: Any) -> dict[str, Any]:
         gemm = next(r["gflop_s"] for r in rows if r["kernel"] == "gemm square")
         conv = max(r["gflop_s"] for r in rows if r["kernel"].startswith("conv"))
         for encoder, t in measure_steps(args, threads).items():
-            work = flops[encoder]["step_gflops_counted"]
+            work = step_work(flops[encoder])
             achieved = work / t["wall_ms"] * 1e3
             steps.append({
                 "encoder": encoder, "threads": threads, **t, "samples_per_s": args.batch / t["wall_ms"] * 1e3,
@@ -245,7 +255,8 @@ def render(payload: dict[str, Any]) -> list[str]:
         "",
         "Bare training step (forward, loss, backward, Adam; no data path), median of "
         f"{meta['rounds']} interleaved rounds of {meta['steps'] - meta['warmup']} steps; achieved = "
-        "counted step FLOPs / wall time, as a fraction of the same thread count's square GEMM and best "
+        "step FLOPs (counted, capped at 3x forward: the counter overcounts grouped-conv backward) / "
+        "wall time, as a fraction of the same thread count's square GEMM and best "
         "recipe conv.",
         "",
     ]

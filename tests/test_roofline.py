@@ -67,3 +67,8 @@ def test_roofline_names_the_valid_encoders(tmp_path: Path) -> None:
     )  # fmt: skip
     assert done.returncode == 2 and "unknown encoder 'mobilenet_v9'; valid: efficientnet_b0" in done.stderr
     assert not (tmp_path / "roofline.json").exists()
+
+
+def test_the_step_work_is_capped_at_three_forwards_for_grouped_convolutions() -> None:
+    assert roofline.step_work({"step_gflops_counted": 112.4, "step_gflops_3x_forward": 8.9}) == 8.9
+    assert roofline.step_work({"step_gflops_counted": 3.3, "step_gflops_3x_forward": 3.7}) == 3.3
