@@ -35,7 +35,9 @@ def test_a_label_that_explains_the_brake_lifts_the_probe_above_the_paper_set(tmp
     results = probe.run(_demos(tmp_path / "demos"), seeds=1, epochs=150)
     rows = {row["labels"]: row for row in results["rows"]}
     assert set(rows) == set(probe.label_sets()) and rows["stop_go"]["columns"] == len(AFFORDANCES)
-    recall = {name: row["hard_brake"][0] / row["hard_brake"][1] for name, row in rows.items()}
+    recall = {
+        name: row["groups"]["hard brake"][0] / row["groups"]["hard brake"][1] for name, row in rows.items()
+    }
     assert recall["stop_go"] > 0.95 and recall["paper + hazard_stop"] > 0.95
     assert recall["paper"] < 0.8  # the paper's 13 are noise here
     assert results["frames"] == {"train": 800, "test": 800}

@@ -12,10 +12,19 @@ scores it on held-out episodes:
 * ``paper + <group>``: the 13 and one group of the stop-and-go labels, to see which group explains
   the braking that the 13 miss.
 
-Per set it reports the share of hard-brake frames (expert brake >= 0.9) where the probe brakes
-above 0.5 (with a Wilson interval over frames) and the share of no-brake frames (brake <= 0.1)
-where it does (false alarms). Episodes alternate between the probe's training and test halves;
-``--seeds`` probes of different initialisation are averaged.
+Per set it reports, in groups of frames by the expert's brake and the ego speed, the share where the
+probe brakes above 0.5 (with a Wilson interval over frames):
+
+* ``hard brake``: brake >= 0.9, the traffic-cell probe's group (mostly standing still: the expert
+  holds the car with 0.5-1.0 at a stop);
+* ``brake, moving``: brake >= 0.5 at >= 0.5 m/s, braking for something ahead (higher is better);
+* ``hold, standing``: brake >= 0.5 below 0.5 m/s, waiting (higher is better);
+* ``go, standing``: brake <= 0.1 below 0.5 m/s, the expert moves off: braking here is the inertia
+  stall (lower is better);
+* ``no brake, moving``: brake <= 0.1 at >= 0.5 m/s: braking here is a false alarm (lower is better).
+
+Episodes alternate between the probe's training and test halves; ``--seeds`` probes of different
+initialisation are summed.
 
     mtlfd-generate sim=default data=default data.path=outputs/stop_go/demos \\
         data.generate.frames=12000 data.generate.max_frames=600 data.generate.workers=2 \\
@@ -30,7 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +47,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "traffic_cell"))
-from control_fit import GROUPS, fit_probe, probe_inputs
+from control_fit import fit_probe, probe_inputs
 
 from mtlfd.data.store import DemoStore
 from mtlfd.data.windows import load_labels
@@ -46,6 +55,16 @@ from mtlfd.eval.metrics import wilson_interval
 from mtlfd.names import AFFORDANCES, BRAKE, PAPER_AFFORDANCES, affordance_scales
 
 RESULTS = Path(__file__).parent / "results"
+#: Below this speed (m/s) the ego stands (``names.STOP_REASONS``' ``moving`` threshold).
+STANDING_MS = 0.5
+#: Frame groups: name -> rule on (expert brake, ego speed).
+GROUPS: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
+    "hard brake": lambda b, v: b >= 0.9,
+    "brake, moving": lambda b, v: (b >= 0.5) & (v >= STANDING_MS),
+    "hold, standing": lambda b, v: (b >= 0.5) & (v < STANDING_MS),
+    "go, standing": lambda b, v: (b <= 0.1) & (v < STANDING_MS),
+    "no brake, moving": lambda b, v: (b <= 0.1) & (v >= STANDING_MS),
+}
 #: The stop-and-go labels in groups, each added alone to the paper's 13.
 LABEL_GROUPS: dict[str, tuple[str, ...]] = {
     "lights": ("light_red", "light_yellow", "light_green", "light_arrow", "stop_line_distance"),
@@ -77,11 +96,14 @@ def split_rows(starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(episodes[0::2]), np.concatenate(episodes[1::2])
 
 
-def score(probe: torch.nn.Module, inputs: np.ndarray, brake: np.ndarray) -> dict[str, list[int]]:
-    """Per brake group: ``[frames where the probe brakes > 0.5, frames]``."""
+def score(
+    probe: torch.nn.Module, inputs: np.ndarray, brake: np.ndarray, speed: np.ndarray
+) -> dict[str, list[int]]:
+    """Per frame group: ``[frames where the probe brakes > 0.5, frames]``."""
     with torch.inference_mode():
         said = probe(torch.from_numpy(inputs)).squeeze(1).numpy() > 0.5
-    return {group: [int(said[rule(brake)].sum()), int(rule(brake).sum())] for group, rule in GROUPS.items()}
+    groups = {name: rule(brake, speed) for name, rule in GROUPS.items()}
+    return {name: [int(said[rows].sum()), int(rows.sum())] for name, rows in groups.items()}
 
 
 def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
@@ -94,11 +116,12 @@ def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
         counts = {group: [0, 0] for group in GROUPS}
         for seed in range(seeds):
             probe = fit_probe(set_inputs(labels, train_rows, columns), brake[train_rows], epochs, seed)
-            said = score(probe, set_inputs(labels, test_rows, columns), brake[test_rows])
+            inputs = set_inputs(labels, test_rows, columns)
+            said = score(probe, inputs, brake[test_rows], labels["speed"][test_rows])
             for group, (hit, n) in said.items():
                 counts[group][0] += hit
                 counts[group][1] += n
-        rows.append({"labels": name, "columns": len(columns), **counts})
+        rows.append({"labels": name, "columns": len(columns), "groups": counts})
     return {
         "data": str(data),
         "episodes": len(starts) - 1,
@@ -110,23 +133,23 @@ def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
 
 
 def markdown(results: Mapping[str, Any]) -> str:
-    """The table: per label set, the shares of hard-brake and no-brake test frames braked above 0.5."""
+    """The table: per label set and frame group, the share of test frames the probe brakes on."""
     lines = [
         f"Probe on {results['frames']['train']} frames of the even episodes of `{results['data']}` "
         f"({results['episodes']} episodes), scored on the {results['frames']['test']} frames of the "
-        f"odd ones; {results['seeds']} probe seeds, counts summed.",
+        f"odd ones; {results['seeds']} probe seeds, counts summed. Each cell: the share of the group's "
+        "frames where the probe brakes above 0.5 [95% Wilson interval] (frames).",
         "",
-        "| labels | columns | hard brake: > 0.5 [95% CI] | no brake: > 0.5 |",
-        "|---|---|---|---|",
+        "| labels | columns | " + " | ".join(GROUPS) + " |",
+        "|---|---|" + "---|" * len(GROUPS),
     ]
     for row in results["rows"]:
-        hit, n = row["hard_brake"]
-        low, high = wilson_interval(hit, n)
-        alarms, quiet = row["no_brake"]
-        lines.append(
-            f"| {row['labels']} | {row['columns']} | {hit / max(n, 1):.2f} [{low:.2f}, {high:.2f}] "
-            f"({hit}/{n}) | {alarms / max(quiet, 1):.3f} |"
-        )
+        cells = []
+        for name in GROUPS:
+            hit, n = row["groups"][name]
+            low, high = wilson_interval(hit, n)
+            cells.append(f"{hit / max(n, 1):.2f} [{low:.2f}, {high:.2f}] ({n})")
+        lines.append(f"| {row['labels']} | {row['columns']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
