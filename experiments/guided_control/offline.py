@@ -17,7 +17,7 @@ diagram) gives the same controls under every mode; one that is guided brakes mor
 expert brakes when fed the labels, and less correctly when fed another window's.
 
     .venv/bin/python experiments/guided_control/offline.py --runs outputs/pA outputs/pB \\
-        --data outputs/pA/data --windows 400
+        --data outputs/pA/data --from-iteration 3 --windows 400
 
 Each run folder is an ``mtlfd-dagger`` run (``policy.ckpt``); ``--data`` is the aggregate the windows
 come from. Writes ``experiments/guided_control/results/offline.json`` and ``.md`` (``--out``).
@@ -36,6 +36,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "stop_go_labels"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "traffic_cell"))
+from control_fit import rollout_mask
 from probe import GROUPS
 
 from mtlfd.data.datamodule import frames_to_float
@@ -47,14 +49,15 @@ from mtlfd.names import BRAKE
 RESULTS = Path(__file__).parent / "results"
 
 
-def sample_groups(dataset: Any, windows: int, seed: int) -> dict[str, np.ndarray]:
-    """Up to ``windows`` sampled window indices per frame group (by the last frame's labels)."""
+def sample_groups(dataset: Any, kept: np.ndarray, windows: int, seed: int) -> dict[str, np.ndarray]:
+    """Up to ``windows`` sampled window indices per frame group (by the last frame's labels), among
+    the windows ``kept``."""
     brake = dataset.labels["controls"][dataset.ends, BRAKE]
     speed = dataset.labels["speed"][dataset.ends]
     rng = np.random.default_rng(seed)
     groups = {}
     for name, rule in GROUPS.items():
-        candidates = np.flatnonzero(rule(brake, speed))
+        candidates = np.flatnonzero(rule(brake, speed) & kept)
         groups[name] = np.sort(rng.choice(candidates, min(windows, len(candidates)), replace=False))
     return groups
 
@@ -91,12 +94,16 @@ def group_row(controls: Mapping[str, np.ndarray], expert: np.ndarray) -> dict[st
     }
 
 
-def run(runs: Sequence[Path], data: Path, windows: int, seed: int) -> dict[str, Any]:
-    """Every run's policy on the same sampled windows of ``data``, under every intervention."""
+def run(
+    runs: Sequence[Path], data: Path, windows: int, seed: int, from_iteration: int | None = None
+) -> dict[str, Any]:
+    """Every run's policy on the same sampled windows of ``data`` (with ``from_iteration``, only of its
+    DAgger rollouts of iterations >= K), under every intervention."""
     policies = {run: Policy.from_checkpoint(run / "policy.ckpt") for run in runs}
     history = next(iter(policies.values())).history
-    dataset, _, _ = load_windows(str(data), history, 0.0, memory_budget_gb=16.0)
-    groups = sample_groups(dataset, windows, seed)
+    dataset, _, demos = load_windows(str(data), history, 0.0, memory_budget_gb=16.0)
+    kept = rollout_mask(demos, dataset.ids["episode_index"][dataset.ends], from_iteration)
+    groups = sample_groups(dataset, kept, windows, seed)
     rows = []
     for run_dir, policy in policies.items():
         row: dict[str, Any] = {"run": str(run_dir), "control_input": policy.model_cfg.get("control_input")}
@@ -107,13 +114,20 @@ def run(runs: Sequence[Path], data: Path, windows: int, seed: int) -> dict[str, 
                 **group_row(controls_under(policy, dataset, indices, seed), expert),
             }
         rows.append(row)
-    return {"data": str(data), "windows": windows, "seed": seed, "rows": rows}
+    return {
+        "data": str(data),
+        "from_iteration": from_iteration,
+        "windows": windows,
+        "seed": seed,
+        "rows": rows,
+    }
 
 
 def markdown(results: Mapping[str, Any]) -> str:
     """Per run and frame group: the share braking above 0.5 under each mode, and the brake change."""
     lines = [
-        f"Windows of `{results['data']}` (up to {results['windows']} per group, seed {results['seed']}). "
+        f"Windows of `{results['data']}` (rollouts of iterations >= {results['from_iteration']} only, "
+        "when set; up to {results['windows']} per group, seed {results['seed']}). "
         "Each cell: share of frames braking above 0.5 under `none` / `gt` / `shuffle` / `zero`; "
         "then the mean |brake change| from `none` under `gt` and `shuffle`.",
         "",
@@ -138,6 +152,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", nargs="+", type=Path, required=True, help="mtlfd-dagger run folders")
     parser.add_argument("--data", type=Path, required=True, help="the aggregate to sample windows from")
+    parser.add_argument("--from-iteration", type=int, default=None, help="only rollouts of iterations >= K")
     parser.add_argument("--windows", type=int, default=400, help="windows sampled per frame group")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
@@ -147,7 +162,7 @@ def main() -> None:
         if not (run_dir / "policy.ckpt").is_file():
             parser.error(f"{run_dir / 'policy.ckpt'} does not exist; --runs takes finished mtlfd-dagger runs")
     torch.set_num_threads(args.threads)
-    results = run(args.runs, args.data, args.windows, args.seed)
+    results = run(args.runs, args.data, args.windows, args.seed, args.from_iteration)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
     args.out.with_suffix(".md").write_text(markdown(results))
