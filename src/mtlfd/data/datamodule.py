@@ -28,8 +28,14 @@ MAX_HISTORY = 64
 
 
 def frames_to_float(frames: torch.Tensor) -> torch.Tensor:
-    """uint8 (B, T, H, W, 3) -> float32 (B, T, 3, H, W) in [0, 1] (the model's frame layout)."""
-    return frames.permute(0, 1, 4, 2, 3).float().div_(255.0)
+    """uint8 (B, T, H, W, 3) -> float32 (B, T, 3, H, W) in [0, 1] (the model's frame layout), contiguous.
+
+    The permute and the cast are one copy into contiguous memory: a plain ``.float()`` keeps the
+    permuted (channels-interleaved) strides, so the augmentations then walk strided memory and the
+    network's ``flatten(1, 2)`` copies the batch again. Same values either way; measured on the CPU
+    recipe's batch (16 x 6 x 72 x 128, 1 thread) this halves the conversion and augmentation time.
+    """
+    return frames.permute(0, 1, 4, 2, 3).to(torch.float32, memory_format=torch.contiguous_format).div_(255.0)
 
 
 class DemoDataModule(L.LightningDataModule):
