@@ -25,6 +25,12 @@ model:
   feature_dim: 256
 trainer:
   val_check_interval: 400
+  # validation only monitors here (an iteration ships by dagger.select or its last checkpoint,
+  # dagger.drive: last), so it reads the first 24 of the recipe's 90 held-out batches (384
+  # windows, ~1 min of driving): the whole set cost ~8 ms per training step on 2 cores. A count, since
+  # a fraction of a small set can round to 0 batches. It runs under torch.inference_mode (Lightning's
+  # default trainer.inference_mode)
+  limit_val_batches: 24
 # scored in the loop on a small slice of the town suite (6 episodes, seeds apart from the selection
 # suites'); the full evaluation comes after
 suite:

@@ -12,5 +12,11 @@ data:
   val_fraction: 0.1
 trainer:
   val_check_interval: 200
+  # validation only monitors here (an iteration ships by dagger.select or its last checkpoint,
+  # dagger.drive: last), so it reads the first 6 of the recipe's 19 held-out batches (96
+  # windows, ~16 s of driving): the whole set cost ~3 ms per training step on 2 cores. A count, since
+  # a fraction of a small set can round to 0 batches. It runs under torch.inference_mode (Lightning's
+  # default trainer.inference_mode)
+  limit_val_batches: 6
   enable_progress_bar: true
 # the DAgger settings are conf/dagger.yaml's (this recipe keeps them all)
