@@ -203,15 +203,16 @@ def instantiate_all(group: dict[str, Any] | None) -> list[Any]:
 
 
 def recipe_config(args: Any, run_dir: Path) -> tuple[dict[str, Any], dict[str, float]]:
-    """The recipe's composed config on ``args.data`` (plain), and its validation size and interval."""
+    """The recipe's composed config on ``args.data`` (plain), and its validation size (batches, after
+    ``trainer.limit_val_batches``) and interval (steps)."""
     overrides = [f"dagger={args.recipe}", *args.overrides]
     with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
         cfg = compose("dagger", overrides=overrides)
     OmegaConf.set_struct(cfg, False)
+    val_batches = float(cfg.data.generate.frames) * float(cfg.data.val_fraction) / int(cfg.data.batch_size)
+    limit = cfg.trainer.get("limit_val_batches", 1.0)  # Lightning's: a count (int) or a fraction (float)
     recipe = {
-        "val_batches": float(cfg.data.generate.frames)
-        * float(cfg.data.val_fraction)
-        / int(cfg.data.batch_size),
+        "val_batches": min(val_batches, limit) if isinstance(limit, int) else val_batches * float(limit),
         "val_check_interval": float(cfg.trainer.val_check_interval),
     }
     for key in ("dagger", "suite"):  # not training settings (as dagger.loop.train_cfg drops them)
@@ -224,21 +225,28 @@ def recipe_config(args: Any, run_dir: Path) -> tuple[dict[str, Any], dict[str, f
     return validate_config(cfg), recipe
 
 
+def fit(plain: dict[str, Any], probe: pl.Callback) -> tuple[pl.Trainer, Any]:
+    """One seeded fit of the composed recipe ``plain``, built as ``mtlfd.training.train.train`` builds
+    it, with ``probe`` beside the recipe's own callbacks; returns the trainer and the DataModule."""
+    pl.seed_everything(int(plain.get("seed", 0)), workers=True)
+    trainer: pl.Trainer = hydra.utils.instantiate(
+        plain["trainer"],
+        callbacks=[*instantiate_all(plain.get("callbacks")), probe],
+        logger=instantiate_all(plain.get("logger")) or False,
+    )
+    dm = build_datamodule(plain["data"], {})
+    module = MTLfDModule(plain["model"], plain["aux"], plain.get("optimizer"), plain.get("scheduler"),
+                         dict(dm.data_spec))  # fmt: skip
+    trainer.fit(module, datamodule=dm)
+    return trainer, dm
+
+
 def run(args: Any) -> dict[str, Any]:
     """One profiled fit; the payload of :func:`render`."""
     with tempfile.TemporaryDirectory(prefix="profile_step_") as tmp:
         plain, recipe = recipe_config(args, Path(tmp))
-        pl.seed_everything(int(plain.get("seed", 0)), workers=True)
         probe = Probe(args.warmup)
-        trainer: pl.Trainer = hydra.utils.instantiate(
-            plain["trainer"],
-            callbacks=[*instantiate_all(plain.get("callbacks")), probe],
-            logger=instantiate_all(plain.get("logger")) or False,
-        )
-        dm = build_datamodule(plain["data"], {})
-        module = MTLfDModule(plain["model"], plain["aux"], plain.get("optimizer"), plain.get("scheduler"),
-                             dict(dm.data_spec))  # fmt: skip
-        trainer.fit(module, datamodule=dm)
+        _, dm = fit(plain, probe)
     if probe.profiler is None:
         raise RuntimeError(f"the fit ended before step {args.warmup}; raise --steps above --warmup")
     events = probe.profiler.events()
