@@ -50,6 +50,25 @@ def test_l2_weights_mode_skips_biases_and_norms() -> None:
         build_weights({"type": "full", "l2": "norms"})
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_l2_penalty_equals_the_per_tensor_sum_of_squares_and_its_gradient_bit_for_bit(dtype) -> None:
+    torch.manual_seed(0)
+    net = build_network({"history": 6, "encoder": {"type": "small_cnn"}, "fusion": {"type": "attention"}})
+    params = [p.detach().to(dtype).requires_grad_() for p in l2_parameters(net, "all")]
+    frozen = torch.ones(3, requires_grad=False)  # skipped, as in the reference
+    reference = torch.stack([p.float().pow(2).sum() for p in params]).sum()
+    (reference * 0.37).backward()
+    expected = [p.grad.clone() for p in params]
+    for p in params:
+        p.grad = None
+    value = l2_penalty([*params, frozen])
+    (value * 0.37).backward()
+    assert value.dtype == torch.float32 and torch.equal(value, reference.detach())
+    assert all(
+        p.grad.dtype == dtype and torch.equal(p.grad, g) for p, g in zip(params, expected, strict=True)
+    )
+
+
 def test_total_is_the_weighted_sum_of_the_terms() -> None:
     torch.manual_seed(0)
     net = build_network(
