@@ -57,4 +57,5 @@ def test_a_predictions_control_path_changes_with_the_intervention_and_features_l
     }
     assert change["predictions"] > 0.0
     report = offline.markdown(results)
+    assert "(every frame; up to 8 per group, seed 0)" in report
     assert "| predictions | predictions | go, standing | 8 |" in report

@@ -123,11 +123,16 @@ def run(
     }
 
 
+def _source(from_iteration: int | None) -> str:
+    """Which frames the windows come from, in words."""
+    return "every frame" if from_iteration is None else f"DAgger rollouts of iterations >= {from_iteration}"
+
+
 def markdown(results: Mapping[str, Any]) -> str:
     """Per run and frame group: the share braking above 0.5 under each mode, and the brake change."""
     lines = [
-        f"Windows of `{results['data']}` (rollouts of iterations >= {results['from_iteration']} only, "
-        "when set; up to {results['windows']} per group, seed {results['seed']}). "
+        f"Windows of `{results['data']}` ({_source(results['from_iteration'])}; up to "
+        f"{results['windows']} per group, seed {results['seed']}). "
         "Each cell: share of frames braking above 0.5 under `none` / `gt` / `shuffle` / `zero`; "
         "then the mean |brake change| from `none` under `gt` and `shuffle`.",
         "",
