@@ -40,5 +40,8 @@ def test_a_label_that_explains_the_brake_lifts_the_probe_above_the_paper_set(tmp
     }
     assert recall["stop_go"] > 0.95 and recall["paper + hazard_stop"] > 0.95
     assert recall["paper"] < 0.8  # the paper's 13 are noise here
+    assert probe.auroc(np.array([0.9, 0.8]), np.array([0.1, 0.2])) == 1.0
+    assert probe.auroc(np.array([0.5, 0.5]), np.array([0.5])) == 0.5
+    assert rows["stop_go"]["auc"]["brake vs not, moving (AUC)"][0] > 0.95
     assert results["frames"] == {"train": 800, "test": 800}
     assert "| paper + hazard_stop | 14 |" in probe.markdown(results)

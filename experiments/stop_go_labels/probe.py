@@ -23,6 +23,11 @@ probe brakes above 0.5 (with a Wilson interval over frames):
   stall (lower is better);
 * ``no brake, moving``: brake <= 0.1 at >= 0.5 m/s: braking here is a false alarm (lower is better).
 
+Because the expert holds the car at a stop with a brake of only 0.5-0.7, a 0.5 threshold is a coin
+flip on the standing frames; two threshold-free columns therefore give the area under the ROC curve
+of the probe's brake for the two decisions: ``go vs hold`` among standing frames (can the labels tell
+when to move off: the inertia failure) and ``brake vs not`` among moving frames (the traffic cell).
+
 Episodes alternate between the probe's training and test halves; ``--seeds`` probes of different
 initialisation are summed.
 
@@ -96,14 +101,41 @@ def split_rows(starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(episodes[0::2]), np.concatenate(episodes[1::2])
 
 
+#: Threshold-free decisions: name -> (the group that should brake, the group that should not).
+DECISIONS: dict[str, tuple[str, str]] = {
+    "go vs hold (AUC)": ("hold, standing", "go, standing"),
+    "brake vs not, moving (AUC)": ("brake, moving", "no brake, moving"),
+}
+
+
+def auroc(positive: np.ndarray, negative: np.ndarray) -> float:
+    """Area under the ROC curve: the chance that a random positive scores above a random negative
+    (ties count half), by ranks."""
+    if not len(positive) or not len(negative):
+        return float("nan")
+    scores = np.concatenate([positive, negative])
+    order = scores.argsort(kind="stable")
+    ranks = np.empty(len(scores))
+    ranks[order] = np.arange(1, len(scores) + 1)
+    for value in np.unique(scores):  # average ranks of ties
+        tied = scores == value
+        ranks[tied] = ranks[tied].mean()
+    rank_sum = ranks[: len(positive)].sum()
+    return float((rank_sum - len(positive) * (len(positive) + 1) / 2) / (len(positive) * len(negative)))
+
+
 def score(
     probe: torch.nn.Module, inputs: np.ndarray, brake: np.ndarray, speed: np.ndarray
-) -> dict[str, list[int]]:
-    """Per frame group: ``[frames where the probe brakes > 0.5, frames]``."""
+) -> tuple[dict[str, list[int]], dict[str, float]]:
+    """Per frame group ``[frames where the probe brakes > 0.5, frames]``, and per decision the AUC."""
     with torch.inference_mode():
-        said = probe(torch.from_numpy(inputs)).squeeze(1).numpy() > 0.5
+        predicted = probe(torch.from_numpy(inputs)).squeeze(1).numpy()
     groups = {name: rule(brake, speed) for name, rule in GROUPS.items()}
-    return {name: [int(said[rows].sum()), int(rows.sum())] for name, rows in groups.items()}
+    counts = {name: [int((predicted[rows] > 0.5).sum()), int(rows.sum())] for name, rows in groups.items()}
+    aucs = {
+        name: auroc(predicted[groups[pos]], predicted[groups[neg]]) for name, (pos, neg) in DECISIONS.items()
+    }
+    return counts, aucs
 
 
 def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
@@ -114,14 +146,17 @@ def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
     rows = []
     for name, columns in label_sets().items():
         counts = {group: [0, 0] for group in GROUPS}
+        aucs: dict[str, list[float]] = {decision: [] for decision in DECISIONS}
         for seed in range(seeds):
             probe = fit_probe(set_inputs(labels, train_rows, columns), brake[train_rows], epochs, seed)
             inputs = set_inputs(labels, test_rows, columns)
-            said = score(probe, inputs, brake[test_rows], labels["speed"][test_rows])
+            said, seed_aucs = score(probe, inputs, brake[test_rows], labels["speed"][test_rows])
+            for decision, value in seed_aucs.items():
+                aucs[decision].append(value)
             for group, (hit, n) in said.items():
                 counts[group][0] += hit
                 counts[group][1] += n
-        rows.append({"labels": name, "columns": len(columns), "groups": counts})
+        rows.append({"labels": name, "columns": len(columns), "groups": counts, "auc": aucs})
     return {
         "data": str(data),
         "episodes": len(starts) - 1,
@@ -138,10 +173,11 @@ def markdown(results: Mapping[str, Any]) -> str:
         f"Probe on {results['frames']['train']} frames of the even episodes of `{results['data']}` "
         f"({results['episodes']} episodes), scored on the {results['frames']['test']} frames of the "
         f"odd ones; {results['seeds']} probe seeds, counts summed. Each cell: the share of the group's "
-        "frames where the probe brakes above 0.5 [95% Wilson interval] (frames).",
+        "frames where the probe brakes above 0.5 [95% Wilson interval] (frames); the AUC columns give the "
+        "mean over the probe seeds (min-max).",
         "",
-        "| labels | columns | " + " | ".join(GROUPS) + " |",
-        "|---|---|" + "---|" * len(GROUPS),
+        "| labels | columns | " + " | ".join([*GROUPS, *DECISIONS]) + " |",
+        "|---|---|" + "---|" * (len(GROUPS) + len(DECISIONS)),
     ]
     for row in results["rows"]:
         cells = []
@@ -149,6 +185,9 @@ def markdown(results: Mapping[str, Any]) -> str:
             hit, n = row["groups"][name]
             low, high = wilson_interval(hit, n)
             cells.append(f"{hit / max(n, 1):.2f} [{low:.2f}, {high:.2f}] ({n})")
+        for name in DECISIONS:
+            values = row["auc"][name]
+            cells.append(f"{np.mean(values):.3f} ({min(values):.3f}-{max(values):.3f})")
         lines.append(f"| {row['labels']} | {row['columns']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
