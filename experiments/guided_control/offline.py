@@ -5,7 +5,8 @@ The paper's title claim is that the auxiliary tasks *guide* the controls. Closed
 offline form. For each DAgger run's policy, on sampled windows of another run's aggregate (frames
 neither the policy nor its training saw), the network runs once per intervention
 (:func:`mtlfd.eval.intervention.aux_override`: ``none`` = its own predictions, ``gt`` = the labels,
-``shuffle`` = another window's labels, ``zero``) and the script reports, per frame group:
+``shuffle`` = the labels of another sampled window, of any group, ``zero``) and the script reports,
+per frame group:
 
 * the share of frames where the policy brakes above 0.5 (the groups of
   ``experiments/stop_go_labels/probe.py``: braking while moving, holding and going while standing,
@@ -104,15 +105,22 @@ def run(
     dataset, _, demos = load_windows(str(data), history, 0.0, memory_budget_gb=16.0)
     kept = rollout_mask(demos, dataset.ids["episode_index"][dataset.ends], from_iteration)
     groups = sample_groups(dataset, kept, windows, seed)
+    # one pass over all groups' windows in a random order, so that a batch (whose rows ``shuffle``
+    # deranges) mixes the groups: within one group the shuffled labels would describe alike scenes
+    pooled = np.concatenate(list(groups.values()))
+    order = np.random.default_rng(seed).permutation(len(pooled))
+    bounds = np.cumsum([0, *(len(indices) for indices in groups.values())])
     rows = []
     for run_dir, policy in policies.items():
+        mixed = controls_under(policy, dataset, pooled[order], seed)
+        controls = {mode: np.empty_like(values) for mode, values in mixed.items()}
+        for mode, values in mixed.items():
+            controls[mode][order] = values
         row: dict[str, Any] = {"run": str(run_dir), "control_input": policy.model_cfg.get("control_input")}
-        for name, indices in groups.items():
+        for (name, indices), start, end in zip(groups.items(), bounds[:-1], bounds[1:], strict=True):
             expert = dataset.labels["controls"][dataset.ends[indices]]
-            row[name] = {
-                "frames": len(indices),
-                **group_row(controls_under(policy, dataset, indices, seed), expert),
-            }
+            own = {mode: values[start:end] for mode, values in controls.items()}
+            row[name] = {"frames": len(indices), **group_row(own, expert)}
         rows.append(row)
     return {
         "data": str(data),
