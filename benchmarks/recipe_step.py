@@ -147,6 +147,7 @@ def summary(fits: list[dict[str, Any]]) -> dict[str, Any]:
         "rounds_ms_per_step": [f["ms_per_step"] for f in fits],
         "losses": fits[0]["losses"],
         "mtlfd": fits[0]["mtlfd"],
+        "validation": fits[0]["recipe_validation"],  # this tree's recipe: batches, interval
         "losses_repeat_max_abs_diff": max(
             (abs(a - b) for f in fits[1:] for a, b in zip(f["losses"], fits[0]["losses"], strict=True)),
             default=0.0,
@@ -178,7 +179,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         steps=args.steps, warmup=args.warmup, rounds=args.rounds, batch=first["batch"], torch=first["torch"],
         baseline=git("rev-parse", "--short", args.baseline),
         current=git("rev-parse", "--short", "HEAD") + ("+uncommitted" if dirty else ""),
-        validation=first["recipe_validation"],
     )  # fmt: skip
     return {
         "meta": meta,
@@ -196,8 +196,13 @@ def render(payload: dict[str, Any]) -> list[str]:
         f"Training fit of the `{meta['recipe']}` recipe (batch {meta['batch']}), {meta['rounds']} "
         f"interleaved rounds of {meta['steps']} steps ({meta['warmup']} untimed), {meta['threads']} "
         f"thread(s), 1-min load {meta['load_average_1min']} ({meta['cores']} cores, shared). ms/step = "
-        f"training step + validation amortised ({meta['validation']['val_batches']:.0f} batches every "
-        f"{meta['validation']['val_check_interval']:.0f} steps); medians over rounds.",
+        "training step + validation amortised over each tree's recipe ("
+        + ", ".join(
+            f"{name}: {v['validation']['val_batches']:.0f} batches every "
+            f"{v['validation']['val_check_interval']:.0f} steps"
+            for name, v in variants.items()
+        )
+        + "); medians over rounds.",
         "",
     ]
     labels = {"baseline": f"baseline `{meta['baseline']}`", "current": f"current `{meta['current']}`"}
