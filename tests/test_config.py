@@ -44,7 +44,7 @@ def test_defaults_are_the_paper_model(hydra_ctx) -> None:
     }  # fmt: skip
     assert cfg["model"]["history"] == cfg["data"]["history"] == 6
     assert cfg["optimizer"] == {
-        "_target_": "torch.optim.Adam", "lr": 3e-4, "betas": [0.9, 0.999], "weight_decay": 0.0
+        "_target_": "torch.optim.Adam", "lr": 3e-4, "betas": [0.9, 0.999], "weight_decay": 0.0, "fused": True
     }  # fmt: skip
     assert cfg["scheduler"] == {
         "_target_": "torch.optim.lr_scheduler.StepLR",
