@@ -171,3 +171,20 @@ def test_mtlfd_train_names_data_history_in_one_line(dataset: Path, tmp_path: Pat
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mtlfd-train: data.history=50: "), lines
     assert not (tmp_path / "run" / "checkpoints").exists()
+
+
+def test_a_finished_dataset_with_generation_on_is_checked_before_any_work(tmp_path: Path) -> None:
+    from mtlfd.data import store
+
+    finished = make_synthetic_store(tmp_path / "ds", LENGTHS)
+    store.update_card(finished, finished=True)  # what mtlfd-generate writes when it is done
+    small = [o for o in SMALL if o != "data.generate=null"]  # the default: generate when missing
+    run = subprocess.run(
+        [sys.executable, "-m", "mtlfd.cli.train", *small, f"data.path={finished}", "data.history=50",
+         f"hydra.run.dir={tmp_path}/run"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mtlfd-train: data.history=50: "), lines
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").rglob("*.ckpt"))

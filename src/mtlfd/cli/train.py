@@ -42,12 +42,13 @@ def check_data(data: Mapping[str, Any]) -> None:
     unknown = sorted(set(data) - {*valid, "generate"})
     if unknown:
         raise ValueError(f"unknown data keys {unknown}; valid: {', '.join([*valid, 'generate'])}")
+    finished = (path / store.CARD).is_file() and (not generate or store.read_card(path).get("finished"))
     try:
         DemoDataModule.from_cfg(data)  # batch_size, history, val_fraction, num_workers, augment
     except store.DatasetError:
-        if not generate:
+        if finished or not generate:
             raise  # else: the dataset is made by the run; its arguments were checked before the card
-    if (path / store.CARD).is_file() and (not generate or store.read_card(path).get("finished")):
+    if finished:
         from mtlfd.data.windows import load_labels
 
         load_labels(store.DemoStore(path))  # labels are small: a NaN fails now, not in the first step
