@@ -16,7 +16,8 @@
   the opposite lane when the oncoming gap exceeds the pass distance plus what the oncoming car
   drives in the pass time (a time-gap test at the closing speed), with room to return before the
   junction; it passes at the speed the gap allows and returns 8 m past the queue's head, dropping
-  back behind a car that drives beside it. A queue whose head has another stopped car ahead of it
+  back behind a car that drives beside it; waiting to merge back, it stands where it can still swing
+  in, and a swing back once begun goes on. A queue whose head has another stopped car ahead of it
   is one to wait in, and a car still beside the ego in the opposite lane blocks the swing out.
 * **Lane changes** on multi-lane roads, where the route changes to a side lane to reach the lane its
   next turn leaves from: as soon as the side lane has a gap (``CHANGE_FRONT_M`` ahead and
@@ -46,7 +47,7 @@ KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
 #: config (and so the dataset card) names it, and a config naming another version is refused.
 #: (Lane changes on multi-lane roads came without a bump: single-lane towns drive as before, and
 #: multi-lane towns were refused until then.)
-EXPERT_VERSION = 6
+EXPERT_VERSION = 7
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
 QUEUE_GAP_M = 20.0
@@ -120,7 +121,7 @@ class RuleBasedExpert:
         """Clean controls (3,) float32 for the world's current state."""
         if not self._update_lane_change(world):
             self._update_overtake(world)
-        wait = self.state == BACK and world.in_opposite_lane and not self._merge_clear(world)
+        wait = self.state == BACK and self._waiting_to_return(world)
         offset = -world.town.lane_width if self.state == OUT or wait else 0.0
         if self.changing_to >= 0 and self.state == OUT:
             left = world.town.side_lanes[world.lane, 0] == self.changing_to
@@ -193,8 +194,13 @@ class RuleBasedExpert:
             gap, lead_v = self._oncoming(world)[0], 0.0
         else:
             gap, lead_v = self._own_lane_gap(world)  # returning: its own lane's traffic and line
-            if world.in_opposite_lane:
-                gap = min(gap, self._oncoming(world)[0])  # ... and what it still faces there
+            if world.in_opposite_lane:  # ... and what it still faces there
+                oncoming = self._oncoming(world)[0]
+                if self._waiting_to_return(world):
+                    # Wait where it can still swing back: standing nose to nose with an oncoming car
+                    # (which waits for the ego), it could not turn out of its way.
+                    oncoming -= SWING_M + 1.0 - self.min_gap_m
+                gap = min(gap, oncoming)
         ped_gap = self._pedestrian_gap(world)
         if ped_gap < gap:
             gap, lead_v = ped_gap, 0.0
@@ -372,6 +378,12 @@ class RuleBasedExpert:
         if d_acc >= pass_m:
             return (math.sqrt(v * v + 2.0 * a * pass_m) - v) / a + LANE_CHANGE_S
         return t_acc + (pass_m - d_acc) / v0 + LANE_CHANGE_S
+
+    def _waiting_to_return(self, world: World) -> bool:
+        """True while the ego, still wholly in the opposite lane, has no room to merge back: once the
+        swing back has begun it goes on (turning back out, it stood nose to nose with oncoming cars)."""
+        started = abs(world.lateral) < world.town.lane_width - 0.5
+        return world.in_opposite_lane and not started and not self._merge_clear(world)
 
     def _merge_clear(self, world: World) -> bool:
         """True when no vehicle in the ego's own lane is beside it or closing from less than 1.5 s behind."""
