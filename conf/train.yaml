@@ -44,6 +44,9 @@ model:
   residual_width: 32  # control_input=both: width of the narrow feature residual beside the predictions
   residual_dropout: 0.5  # control_input=both: dropout on that residual
   aux_detach: false  # stop-gradient where the network's own predictions enter the control path
+  # control_input=predictions|both: the control head also reads the brake the expert's IDM asks for on
+  # the predicted lead / red stop line (mtlfd.models.idm_prior; experiments/brake_causes)
+  idm_prior: false
   teacher_forcing: 0.0  # share of training samples whose control path reads noisy labels instead
   labels: stop_go  # affordances trained and read by the controls: paper (Table 1's 13) | stop_go (+ 9)
   aux_speed_input: true  # the auxiliary heads read the ego speed beside the observation feature

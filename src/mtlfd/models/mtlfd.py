@@ -17,6 +17,10 @@ What the control head reads (``model.control_input``, :data:`CONTROL_INPUTS`):
   projection of the observation feature, for what the labels do not describe (e.g. the lane's
   curvature for steering).
 
+``idm_prior`` (with ``predictions`` or ``both``, the ``stop_go`` labels and the presence head) adds
+one more control input: the brake the expert's car-following rule asks for on the predicted lead
+vehicle or red stop line (:func:`mtlfd.models.idm_prior.idm_prior_brake`).
+
 ``labels`` picks the affordances the model is trained on (``names.LABEL_SETS``: ``paper`` = the
 paper's 13, ``stop_go`` = those and the stop-and-go labels): every affordance is predicted, but only
 the chosen ones are supervised and reach the control path. ``aux_speed_input`` feeds the ego speed
@@ -49,6 +53,7 @@ import torch
 from torch import nn
 
 from mtlfd import names
+from mtlfd.models.idm_prior import PRIOR_AFFORDANCES, idm_prior_brake
 from mtlfd.registries import ENCODERS, FUSIONS, HEADS
 
 #: Heads used when a model config names none: one hidden layer of 256 each (``speed`` is opt-in).
@@ -87,6 +92,8 @@ class MTLfDNet(nn.Module):
         labels: the affordances the model is trained on and the control path reads (a
             ``names.LABEL_SETS`` key); the others are zeroed on their way to the control path.
         aux_speed_input: the auxiliary heads read the scaled ego speed beside the observation feature.
+        idm_prior: the control head also reads :func:`~mtlfd.models.idm_prior.idm_prior_brake` of the
+            predictions (needs ``control_input`` other than ``features`` and the presence head).
     """
 
     def __init__(
@@ -101,6 +108,7 @@ class MTLfDNet(nn.Module):
         aux_detach: bool = False,
         labels: str = "paper",
         aux_speed_input: bool = False,
+        idm_prior: bool = False,
     ) -> None:
         super().__init__()
         if control_input not in CONTROL_INPUTS:
@@ -113,6 +121,9 @@ class MTLfDNet(nn.Module):
         self.residual = residual
         self.aux_detach = aux_detach
         self.aux_speed_input = aux_speed_input
+        if idm_prior and (control_input == "features" or heads.get("presence") is None):
+            raise ValueError("model.idm_prior needs control_input=predictions or both and the presence head")
+        self.idm_prior = idm_prior
         self.register_buffer("label_columns", label_columns(labels), persistent=False)
         self.encoder = encoder
         self.project = nn.Sequential(nn.Linear(encoder.out_dim, feature_dim), nn.ReLU(inplace=True))
@@ -193,7 +204,8 @@ class MTLfDNet(nn.Module):
             out["presence_logits"] = self.presence_head(head_in)
         if self.speed_head is not None:
             out["speed"] = self.speed_head(feature).squeeze(1)
-        query, primitive_logits = self._aux_inputs(out, aux_override or {}, override_rows)
+        values, presence, primitive_logits = self._aux_inputs(out, aux_override or {}, override_rows)
+        query = values if presence is None else torch.cat([values * presence, presence], dim=1)
         if self.control_input == "features":
             control_in, aux_attention = self.fusion.auxiliary(obs, query, primitive_logits, **extra)
         else:
@@ -202,6 +214,8 @@ class MTLfDNet(nn.Module):
             parts = [query, torch.sigmoid(primitive_logits), scaled_speed.to(query.dtype), one_hot]
             if self.residual is not None:
                 parts.append(self.residual(obs))
+            if self.idm_prior:
+                parts.append(idm_prior_brake(values, presence, speed).to(query.dtype))
             control_in = torch.cat(parts, dim=1)
         out["controls"] = self.control_head(control_in)
         out["attention"] = {**obs_attention, **aux_attention}
@@ -212,10 +226,11 @@ class MTLfDNet(nn.Module):
         out: Mapping[str, torch.Tensor],
         override: Mapping[str, torch.Tensor],
         rows: torch.Tensor | None,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The affordance query and primitive logits that feed the control path: the network's own
-        predictions (detached with ``aux_detach``), replaced by ``override`` in ``rows``, with the
-        affordances outside :attr:`labels` zeroed."""
+    ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """The affordance values, presence probabilities (``None`` without the presence head) and
+        primitive logits that feed the control path: the network's own predictions (detached with
+        ``aux_detach``), replaced by ``override`` in ``rows``, with the affordances outside
+        :attr:`labels` zeroed."""
 
         def own(key: str) -> torch.Tensor:
             return out[key].detach() if self.aux_detach else out[key]
@@ -233,9 +248,9 @@ class MTLfDNet(nn.Module):
             given_primitives = torch.logit(given_primitives.float().clamp(_EPS, 1 - _EPS))
         primitive_logits = pick(own("primitive_logits"), given_primitives)
         if self.presence_head is None:
-            return values, primitive_logits
+            return values, None, primitive_logits
         presence = pick(torch.sigmoid(own("presence_logits")), override.get("presence")) * keep
-        return torch.cat([values * presence, presence], dim=1), primitive_logits
+        return values, presence, primitive_logits
 
 
 def _entry_class(entry: Any) -> Any:
@@ -319,6 +334,22 @@ def _check_control_path(cfg: Mapping[str, Any]) -> None:
     for key, default in (("residual_dropout", RESIDUAL_DROPOUT), ("teacher_forcing", 0.0)):
         if not 0.0 <= float(cfg.get(key, default)) <= 1.0:
             raise ValueError(f"model.{key} is a probability in [0, 1], got {cfg.get(key)}")
+    if cfg.get("idm_prior", False):
+        _check_idm_prior(cfg, control_input)
+
+
+def _check_idm_prior(cfg: Mapping[str, Any], control_input: str) -> None:
+    """``model.idm_prior`` reads predicted affordances through the presence head, from the stop-go set."""
+    problems = []
+    if control_input == "features":
+        problems.append("control_input=predictions or both (it is features)")
+    if "presence" not in _active_heads(cfg):
+        problems.append("the presence head (model.heads.presence is null)")
+    labels = cfg.get("labels", "paper")
+    if not set(PRIOR_AFFORDANCES) <= set(names.LABEL_SETS[labels]):
+        problems.append(f"model.labels=stop_go (it is {labels}: no stop-line or light labels)")
+    if problems:
+        raise ValueError(f"model.idm_prior=true needs {' and '.join(problems)}")
 
 
 def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
@@ -331,8 +362,8 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
             ``feature_dim`` (default 512), ``channels_last``, the control path's ``control_input``
             (default ``features``), ``residual_width`` / ``residual_dropout`` (``both`` only) and
             ``aux_detach`` (``teacher_forcing`` is read by the LightningModule), ``labels`` (default
-            ``paper``) and ``aux_speed_input`` (default false). A saved config without ``presence`` /
-            ``speed`` or these keys builds the network it was trained with.
+            ``paper``), ``aux_speed_input`` and ``idm_prior`` (default false). A saved config without
+            ``presence`` / ``speed`` or these keys builds the network it was trained with.
 
     Returns:
         An :class:`MTLfDNet`; its output contract is :meth:`MTLfDNet.forward`.
@@ -368,7 +399,8 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         "presence": (aux_in, n_aff),
         "primitives": (aux_in, len(names.PRIMITIVES)),
         "controls": (
-            _control_width(control_input, fusion, "presence" in heads_cfg, residual),
+            _control_width(control_input, fusion, "presence" in heads_cfg, residual)
+            + int(bool(cfg.get("idm_prior", False))),
             len(names.CONTROLS),
         ),
         "speed": (feature_dim, 1),
@@ -388,6 +420,7 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         aux_detach=bool(cfg.get("aux_detach", False)),
         labels=cfg.get("labels", "paper"),
         aux_speed_input=aux_speed_input,
+        idm_prior=bool(cfg.get("idm_prior", False)),
     )
 
 
