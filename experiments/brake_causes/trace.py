@@ -35,6 +35,7 @@ import argparse
 import json
 import math
 import os
+import pickle
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -55,6 +56,7 @@ from mtlfd.eval import simlink
 from mtlfd.eval.metrics import wilson_interval
 from mtlfd.eval.policy import ExpertPolicy
 from mtlfd.eval.runner import run_episode
+from mtlfd.models.idm_prior import idm_prior_brake
 from mtlfd.names import AFFORDANCES, affordance_scales
 from mtlfd.paths import config_dir
 from mtlfd.registries import SUITES
@@ -117,6 +119,7 @@ class TracingExpert(ExpertPolicy):
                 "command": int(obs["command"]),
                 "cause": self._cause(world),
                 "same_lead": self._same_lead(world, values, mask),
+                "holding_back": bool(self._expert.holding_back),
                 "affordances": values,
                 "mask": mask,
             }
@@ -205,6 +208,7 @@ def causes_table(frames: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     speed = np.array([f["speed"] for f in frames])
     cause = np.array([f["cause"] for f in frames])
     same = np.array([f["same_lead"] for f in frames])
+    holding = np.array([f["holding_back"] for f in frames])
     out = {}
     for name, brake_test, speed_test in GROUPS:
         rows = brake_test(brake) & speed_test(speed)
@@ -214,21 +218,33 @@ def causes_table(frames: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "frames": n,
             "share": {c: float((rows & (cause == c)).sum() / max(n, 1)) for c in CAUSES},
             "vehicle_label_named": float(same[vehicle].mean()) if vehicle.any() else float("nan"),
+            "vehicle_holding_back": float(holding[vehicle].mean()) if vehicle.any() else float("nan"),
         }
     return out
+
+
+def prior_brake(raw: np.ndarray, mask: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """(N,) :func:`mtlfd.models.idm_prior.idm_prior_brake` of exact labels (``model.idm_prior``'s input)."""
+    values = torch.from_numpy(raw / np.asarray(affordance_scales(), np.float32))
+    brake = idm_prior_brake(values, torch.from_numpy(mask.astype(np.float32)), torch.from_numpy(speed))
+    return brake.squeeze(1).numpy()
 
 
 #: The probe's frame groups (moving frames of the odd episodes): hard braking, and any braking.
 PROBE_GROUPS: dict[str, float] = {"brake >= 0.5": 0.5, "brake > 0.05": 0.05}
 
 
-def probe_table(frames: Sequence[Mapping[str, Any]], seeds: int) -> dict[str, Any]:
-    """The label probe, fitted on even episodes, per cause on the odd episodes' moving braking frames."""
-    values = np.stack([f["affordances"] for f in frames]) / np.asarray(affordance_scales(), np.float32)
+def probe_table(frames: Sequence[Mapping[str, Any]], seeds: int, idm: bool = False) -> dict[str, Any]:
+    """The label probe, fitted on even episodes, per cause on the odd episodes' moving braking frames;
+    ``idm``: with :func:`prior_brake` as one more input."""
+    raw = np.stack([f["affordances"] for f in frames])
+    values = raw / np.asarray(affordance_scales(), np.float32)
     mask = np.stack([f["mask"] for f in frames]).astype(np.float32)
     speed = np.array([f["speed"] for f in frames], np.float32)
     command = np.array([f["command"] for f in frames])
     inputs = probe_inputs(values, mask, speed, command)
+    if idm:
+        inputs = np.concatenate([inputs, prior_brake(raw, mask, speed)[:, None]], axis=1)
     brake = np.array([f["brake"] for f in frames], np.float32)
     episode = np.array([f["episode"] for f in frames])
     cause = np.array([f["cause"] for f in frames])
@@ -256,21 +272,14 @@ def probe_table(frames: Sequence[Mapping[str, Any]], seeds: int) -> dict[str, An
     return out
 
 
-def markdown(results: Mapping[str, Any]) -> str:
-    """The two tables of the study's README."""
-    head = "| frames | n | " + " | ".join(CAUSES) + " | vehicle frames the lead label names |"
-    ends = ", ".join(f"{n} {reason}" for reason, n in results["end_reasons"].items())
-    lines = [f"{results['frames']} frames; episodes: {ends}.", "", head, "|" + "---|" * (len(CAUSES) + 3)]
-    for name, row in results["causes"].items():
-        shares = " | ".join(f"{row['share'][c]:.2f}" for c in CAUSES)
-        lines.append(f"| {name} | {row['frames']} | {shares} | {row['vehicle_label_named']:.2f} |")
-    lines += [
-        "",
+def probe_lines(table: Mapping[str, Any]) -> list[str]:
+    """One probe table in markdown (groups x causes)."""
+    lines = [
         "| odd episodes, at >= 0.5 m/s | cause | frames | probe brakes (> 0.5) | mean probe brake | "
         "mean expert brake |",
         "|---|---|---|---|---|---|",
     ]
-    for group, causes in results["probe"].items():
+    for group, causes in table.items():
         for c, row in causes.items():
             if row["frames"]:
                 low, high = row["interval"]
@@ -278,6 +287,28 @@ def markdown(results: Mapping[str, Any]) -> str:
                     f"| {group} | {c} | {row['frames']} | {row['probe_brakes']:.2f} [{low:.2f}, {high:.2f}] "
                     f"| {row['mean_probe_brake']:.2f} | {row['mean_expert_brake']:.2f} |"
                 )
+    return lines
+
+
+def markdown(results: Mapping[str, Any]) -> str:
+    """The tables of the study's README: causes, the label probe and (``--idm-prior``) the probe with the
+    IDM prior brake as an input."""
+    vehicle_columns = " | of the vehicle frames: the lead label names it | holding back |"
+    head = "| frames | n | " + " | ".join(CAUSES) + vehicle_columns
+    ends = ", ".join(f"{n} {reason}" for reason, n in results["end_reasons"].items())
+    lines = [f"{results['frames']} frames; episodes: {ends}.", "", head, "|" + "---|" * (len(CAUSES) + 4)]
+    for name, row in results["causes"].items():
+        shares = " | ".join(f"{row['share'][c]:.2f}" for c in CAUSES)
+        vehicle = f"{row['vehicle_label_named']:.2f} | {row['vehicle_holding_back']:.2f}"
+        lines.append(f"| {name} | {row['frames']} | {shares} | {vehicle} |")
+    lines += ["", "The probe on the labels:", "", *probe_lines(results["probe"])]
+    if "probe_idm" in results:
+        lines += [
+            "",
+            "The probe on the labels and the IDM prior brake:",
+            "",
+            *probe_lines(results["probe_idm"]),
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -287,11 +318,20 @@ def main() -> None:
     parser.add_argument("--traffic", default="paper", help="the traffic tier (the traffic cell's: paper)")
     parser.add_argument("--seeds", default="0-9", help="evaluation seeds, e.g. 0-9 or 0,4,7")
     parser.add_argument("--probe-seeds", type=int, default=3)
+    parser.add_argument("--idm-prior", action="store_true", help="also probe with the IDM prior brake")
+    parser.add_argument(
+        "--frames", type=Path, help="a pickle of the driven frames: read if it exists, else written"
+    )
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "trace")
     args = parser.parse_args()
     torch.set_num_threads(1)
     start = time.time()
-    frames = drive(args.suite, args.traffic, parse_seeds(args.seeds))
+    if args.frames and args.frames.exists():
+        frames = pickle.loads(args.frames.read_bytes())
+    else:
+        frames = drive(args.suite, args.traffic, parse_seeds(args.seeds))
+        if args.frames:
+            args.frames.write_bytes(pickle.dumps(frames))
     results = {
         "command": " ".join(sys.argv),
         "suite": args.suite,
@@ -301,6 +341,7 @@ def main() -> None:
         "end_reasons": end_reasons(frames),
         "causes": causes_table(frames),
         "probe": probe_table(frames, args.probe_seeds),
+        **({"probe_idm": probe_table(frames, args.probe_seeds, idm=True)} if args.idm_prior else {}),
         "wall_s": round(time.time() - start, 1),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
