@@ -225,24 +225,20 @@ def test_a_returning_ego_drops_back_behind_a_car_driving_beside_it():
     assert world.lane_s < t.s[1] - 0.5 * (t.length[1] + 4.5)  # behind the car
 
 
-def test_the_overtake_return_deadlock_episode_reaches_its_goal(tmp_path):
+def test_the_overtake_return_deadlock_episode_reaches_its_goal():
     """The town suite's held-out traffic-cell episode at seed 0 (120 vehicles / 140 pedestrians): expert
     v6 waited to merge back with its car wholly in the opposite lane, crept up to an oncoming car that
     waited for it, and stood nose to nose with it until `stuck`. Expert 7 waits where it can still swing
     back, and goes on with a swing back once begun."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
+    from mtlfd.dagger.select import SelectConfig, compose_suites
     from mtlfd.eval import simlink
     from mtlfd.eval.policy import ExpertPolicy
     from mtlfd.eval.runner import run_episode
-    from mtlfd.paths import config_dir
     from mtlfd.registries import SUITES
 
     cell = "suite.cells=[[navigation_dynamic,paper]]"
-    overrides = ["suite=town", "suite.seeds=[0]", "suite.episodes=1", cell, f"paths.output_dir={tmp_path}"]
-    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-        cfg = OmegaConf.to_container(compose("evaluate", overrides=overrides), resolve=True)
+    overrides = ("suite=town", "suite.seeds=[0]", "suite.episodes=1", cell)
+    cfg = compose_suites(SelectConfig(first=0, suites={"cell": overrides}))["cell"]
     suite = SUITES.build(cfg["suite"], sim={**cfg["sim"], "render": False})
     spec = next(s for s in suite.episodes if s.town == "heldout")
     policy = ExpertPolicy()

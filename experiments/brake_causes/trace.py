@@ -46,19 +46,17 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "traffic_cell"))
 from control_fit import fit_probe, probe_inputs
 
+from mtlfd.dagger.select import SelectConfig, compose_suites
 from mtlfd.eval import simlink
 from mtlfd.eval.metrics import wilson_interval
 from mtlfd.eval.policy import ExpertPolicy
 from mtlfd.eval.runner import run_episode
 from mtlfd.models.idm_prior import idm_prior_brake
 from mtlfd.names import AFFORDANCES, affordance_scales
-from mtlfd.paths import config_dir
 from mtlfd.registries import SUITES
 from mtlfd.sim.affordances import affordances, next_signal
 from mtlfd.sim.expert import KEEP
@@ -175,15 +173,13 @@ def parse_seeds(text: str) -> list[int]:
 
 def drive(suite_name: str, traffic: str, seeds: Sequence[int]) -> list[dict[str, Any]]:
     """Every frame of the expert's ``navigation_dynamic`` episodes at ``traffic`` in the suite's towns."""
-    overrides = [
+    overrides = (
         f"suite={suite_name}",
         f"suite.seeds=[{','.join(map(str, seeds))}]",
         "suite.episodes=1",
         f"suite.cells=[[navigation_dynamic,{traffic}]]",
-        "paths.output_dir=/tmp/mtlfd-brake-causes",
-    ]
-    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-        cfg = OmegaConf.to_container(compose("evaluate", overrides=overrides), resolve=True)
+    )
+    cfg = compose_suites(SelectConfig(first=0, suites={"trace": overrides}))["trace"]
     suite = SUITES.build(cfg["suite"], sim={**cfg["sim"], "render": False})
     frames: list[dict[str, Any]] = []
     for episode, spec in enumerate(suite.episodes):
