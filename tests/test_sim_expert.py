@@ -225,23 +225,70 @@ def test_a_returning_ego_drops_back_behind_a_car_driving_beside_it():
     assert world.lane_s < t.s[1] - 0.5 * (t.length[1] + 4.5)  # behind the car
 
 
-def test_the_overtake_return_deadlock_episode_reaches_its_goal():
-    """The town suite's held-out traffic-cell episode at seed 0 (120 vehicles / 140 pedestrians): expert
-    v6 waited to merge back with its car wholly in the opposite lane, crept up to an oncoming car that
-    waited for it, and stood nose to nose with it until `stuck`. Expert 7 waits where it can still swing
-    back, and goes on with a swing back once begun."""
+def test_npcs_behind_an_ego_waiting_in_the_opposite_lane_leave_it_a_slot():
+    """Standing in the opposite lane after an overtake, the ego is let back in: a car coming up behind
+    in its own lane stops short of the slot beside it. Expert 7 stood beside a queue that moved up as
+    one, never clear to return, until `stuck`."""
+    world = _behind_a_broken_down_car(n_vehicles=2)
+    lane = int(world.route.lanes[0])
+    ln, width = world.town.lanes[lane], world.town.lane_width
+    x, y = ln.position(60.0, -width)
+    world.ego = EgoState(float(x), float(y), float(ln.heading_at(60.0)), 0.0)
+    t = world.traffic
+    t.s[1] = 80.0  # the broken-down car, 20 m ahead of the ego
+    t.lane[2], t.s[2], t.v[2], t.stop_timer[2], t.stop_rate[2] = lane, 20.0, 8.0, 0.0, 0.0
+    world.refresh()
+    assert world.in_opposite_lane
+    for _ in range(12 * 10):
+        world.step(np.array([0.0, 0.0, 1.0], np.float32), 1 / 12)
+    assert t.ego_merge_lane == lane and abs(t.ego_merge_s - world.lane_s) < 1e-9
+    room = world.lane_s - t.s[2] - 0.5 * (t.length[2] + 4.5)
+    assert t.v[2] < 0.1 and room > 7.0  # it stopped short of the slot, not behind the car ahead
+
+
+DEADLOCK_EPISODES = {
+    # suite, traffic tier, seed, town, episode index: v6 waited to merge back wholly in the opposite
+    # lane, crept up to an oncoming car that waited for it, and stood nose to nose with it
+    "nose_to_nose": ("town", "paper", 0, "heldout", 0),
+    # v7 stood beside a queue that moved up as one (now its NPCs let it in) ...
+    "packed_queue": ("town", "paper", 24, "heldout", 0),
+    "packed_queue_dense": ("town_full", "dense", 101, "heldout", 11),
+    # ... or an NPC turned in to face it, stopped in the box and held the queue beside it at its line
+    "blocked_box": ("town_full", "dense", 100, "heldout2", 6),
+}
+
+
+def _expert_episode(suite_name: str, traffic: str, seed: int, town: str, index: int):
+    """Drives one benchmark episode with the expert: (its result row, the expert)."""
     from mtlfd.dagger.select import SelectConfig, compose_suites
     from mtlfd.eval import simlink
     from mtlfd.eval.policy import ExpertPolicy
     from mtlfd.eval.runner import run_episode
     from mtlfd.registries import SUITES
 
-    cell = "suite.cells=[[navigation_dynamic,paper]]"
-    overrides = ("suite=town", "suite.seeds=[0]", "suite.episodes=1", cell)
+    cell = f"suite.cells=[[navigation_dynamic,{traffic}]]"
+    overrides = (f"suite={suite_name}", f"suite.seeds=[{seed}]", f"suite.episodes={index + 1}", cell)
     cfg = compose_suites(SelectConfig(first=0, suites={"cell": overrides}))["cell"]
     suite = SUITES.build(cfg["suite"], sim={**cfg["sim"], "render": False})
-    spec = next(s for s in suite.episodes if s.town == "heldout")
+    spec = next(s for s in suite.episodes if s.town == town and s.index == index)
     policy = ExpertPolicy()
-    row = run_episode(policy, spec, simlink.make_env(spec.sim)).row
+    return run_episode(policy, spec, simlink.make_env(spec.sim)).row, policy._expert
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("episode", DEADLOCK_EPISODES.values(), ids=DEADLOCK_EPISODES.keys())
+def test_the_overtake_return_deadlock_episodes_reach_their_goal(episode):
+    """Every episode an expert version ended `stuck` in the opposite lane now reaches its goal, and
+    still overtakes on the way."""
+    row, expert = _expert_episode(*episode)
     assert row["end_reason"] == "goal", row["end_reason"]
-    assert policy._expert.overtakes >= 1  # the episode still has its overtake
+    assert expert.overtakes >= 1
+
+
+@pytest.mark.slow
+def test_the_ego_does_not_pull_away_on_a_yellow_it_would_reach_the_line_on_red():
+    """town_full's one red-light entry of expert 7: admitted on green, it stood at its line for a
+    pedestrian, held its grant through the yellow, pulled away as the pedestrian cleared and crossed
+    the line on red. Standing on a grant at yellow it now gives it back."""
+    row, _ = _expert_episode("town_full", "dense", 100, "heldout", 3)
+    assert row["red_light"] == 0.0 and row["end_reason"] == "goal"

@@ -164,7 +164,7 @@ def test_npcs_behind_the_waiting_ego_leave_it_a_slot_in_the_side_lane() -> None:
     inner = int(town.side_lanes[outer, 0])
     traffic = _two_lane_traffic({1: (inner, 40.0, 5.0)})
     traffic.lane[0], traffic.s[0], traffic.v[0] = outer, 70.0, 0.0  # the ego, waiting to change
-    traffic.ego_merge_lane = inner
+    traffic.ego_merge_lane, traffic.ego_merge_s = inner, 70.0
     _step(traffic, 10.0)
     room = traffic.s[0] - traffic.s[1] - 0.5 * (traffic.length[0] + traffic.length[1])
     assert traffic.v[1] < 0.1 and room > 7.0  # it stopped short of the slot beside the ego

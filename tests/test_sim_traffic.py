@@ -35,6 +35,10 @@ def _run_npcs(town, tr: Traffic, seconds: float):
         tr.step(DT, lights, np.full(len(tr.s), FAR_M))
 
 
+def _signalled_lane(town) -> int:
+    return next(int(r) for r in town.road_lane_ids if town.junctions[town.junction[r]].signalled)
+
+
 def test_follower_stops_behind_a_stopped_leader(town):
     tr = _traffic(town, 2, sudden_stop_rate=(0.0, 0.0))
     lane = int(town.road_lane_ids[0])
@@ -66,7 +70,7 @@ def test_an_npc_stops_short_of_the_ego_facing_it_in_its_lane(town, head_on):
 
 def test_vehicles_stop_at_a_red_light(town):
     tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
-    lane = next(int(r) for r in town.road_lane_ids if town.junctions[town.junction[r]].signalled)
+    lane = _signalled_lane(town)
     tr.lane[:], tr.s[:], tr.v[:] = lane, [town.length[lane] - 60.0, town.length[lane] - 40.0], 10.0
     tr.next_lane = tr._choose_next(tr.lane)
     red = (np.full(town.n_lanes, RED, np.int8), np.zeros(town.n_lanes, bool))
@@ -75,10 +79,12 @@ def test_vehicles_stop_at_a_red_light(town):
     assert (tr.s < town.length[lane]).all()
 
 
-@pytest.mark.parametrize(("speed", "keeps"), [(6.0, False), (1.5, True)])
+@pytest.mark.parametrize(("speed", "keeps"), [(6.0, False), (1.5, True), (0.0, False)])
 def test_the_ego_gives_its_grant_back_at_yellow_when_it_can_stop_unless_pulling_away(town, speed, keeps):
+    """Moving, it stops for the yellow; pulling away it goes on; standing on its grant (a pedestrian
+    in front) it gives it back, since pulling away late reached the line on red."""
     tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
-    lane = next(int(r) for r in town.road_lane_ids if town.junctions[town.junction[r]].signalled)
+    lane = _signalled_lane(town)
     tr.lane[:], tr.v[:] = lane, [speed, 0.0]
     tr.s[:] = [town.length[lane] - 14.0, town.length[lane] - 80.0]  # the ego 14 m before its line
     tr.next_lane = tr._choose_next(tr.lane)
@@ -89,6 +95,38 @@ def test_the_ego_gives_its_grant_back_at_yellow_when_it_can_stop_unless_pulling_
     tr.admitted[1], tr.v[1], tr.s[1] = True, speed, town.length[lane] - 40.0  # an NPC keeps its grant
     tr.admit(yellow, np.zeros(town.n_lanes, bool), DT)
     assert tr.admitted[1]
+
+
+@pytest.mark.parametrize("waiting_row", [0, 1])
+def test_a_head_that_waited_at_its_line_may_take_the_yellow_unless_it_is_the_ego(town, waiting_row):
+    """NPCs that waited at the line clear the junction on the yellow, as drivers do; the ego waits for
+    the next green (pulling away, it reached the line on red)."""
+    tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
+    lane, other = _signalled_lane(town), int(town.road_lane_ids[-1])
+    tr.lane[:], tr.v[:] = other, 0.0
+    tr.s[:] = 5.0
+    tr.lane[waiting_row], tr.s[waiting_row] = lane, town.length[lane] - 1.0 - 0.5 * tr.length[waiting_row]
+    tr.next_lane = tr._choose_next(tr.lane)
+    tr.wait[waiting_row] = 2.0
+    tr.update_leaders(np.full(len(tr.s), FAR_M))
+    tr.admit(np.full(town.n_lanes, YELLOW, np.int8), np.zeros(town.n_lanes, bool), DT)
+    assert bool(tr.admitted[waiting_row]) is (waiting_row != 0)
+
+
+@pytest.mark.parametrize("facing", [True, False])
+def test_an_npc_does_not_enter_a_junction_whose_exit_has_the_ego_facing_it(town, facing):
+    """It would stop ``HEAD_ON_M`` short of the ego inside the box and hold up the queue beside the
+    ego, which could then not return from its overtake (a standing queue, `stuck`)."""
+    tr = _traffic(town, 1, sudden_stop_rate=(0.0, 0.0))
+    lane = int(town.road_lane_ids[0])
+    tr.lane[1], tr.s[1], tr.v[1] = lane, town.length[lane] - 1.0 - 0.5 * tr.length[1], 0.0
+    tr.next_lane = tr._choose_next(tr.lane)
+    exit_lane = int(town.successors[tr.next_lane[1]][0])
+    tr.lane[0], tr.s[0], tr.v[0] = exit_lane, 18.0, 0.0  # the ego, standing 18 m into the exit
+    tr.ego_on_route = not facing  # the world sets it False while the ego drives in the opposite lane
+    tr.update_leaders(np.full(len(tr.s), FAR_M))
+    tr.admit(np.zeros(town.n_lanes, np.int8), np.zeros(town.n_lanes, bool), DT)
+    assert bool(tr.admitted[1]) is not facing
 
 
 def test_sudden_stops_halt_npcs_for_a_while(town):

@@ -63,7 +63,7 @@ noise:                         # DART-style noise on the executed controls (pape
   steer_share: 0.5
 expert:
   type: rule_based
-  version: 7           # mtlfd.sim.expert.EXPERT_VERSION: recorded on the dataset card
+  version: 8           # mtlfd.sim.expert.EXPERT_VERSION: recorded on the dataset card
   overtake: true
 # Each sensor is a SENSORS entry by `type` with its constructor's keyword arguments (mtlfd.sim.sensors;
 # a plugin sensor is one more entry: docs/plugins.md). The keys not set here keep the class defaults.

@@ -10,7 +10,8 @@ defaults:
 
 suite:
   type: town_full
-  seeds: [100, 101, 102, 103, 104]  # never used for development or tuning
+  # never used for development or tuning (100-104 held expert 7's run, whose failures expert 8 fixed)
+  seeds: [110, 111, 112, 113, 114]
   episodes: 34  # per (town, cell, seed)
   cells:
     - [straight, empty]

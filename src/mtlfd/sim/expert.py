@@ -47,7 +47,7 @@ KEEP, OUT, BACK = (MANOEUVRES.index(m) for m in ("keep", "out", "back"))
 #: config (and so the dataset card) names it, and a config naming another version is refused.
 #: (Lane changes on multi-lane roads came without a bump: single-lane towns drive as before, and
 #: multi-lane towns were refused until then.)
-EXPERT_VERSION = 7
+EXPERT_VERSION = 8
 
 #: A stopped vehicle with anything closer ahead than this (metres) is in a queue, not overtaken.
 QUEUE_GAP_M = 20.0

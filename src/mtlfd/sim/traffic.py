@@ -10,14 +10,18 @@ rule rather than pairwise negotiation:
   within its comfortable braking distance + 10 m of the stop line;
 * it is admitted when its light is green (or yellow and it cannot stop comfortably), no connector
   that crosses or merges with its own is occupied or reserved, its exit lane has room (no blocking the
-  box), and no approaching head on green with a higher-priority conflicting movement is waiting
-  (priorities form a strict order, so two heads never yield to each other); a left turner that has
-  waited at the line may clear the junction on yellow or in the all-red after it, as drivers do
-  (NPCs only: the ego stops for the red);
+  box; ``HEAD_ON_M`` more when the ego stands in it facing the entrant, after an overtake), and no
+  approaching head on green with a higher-priority conflicting movement is waiting (priorities form a
+  strict order, so two heads never yield to each other); a left turner that has waited at the line
+  may clear the junction on yellow or in the all-red after it, as drivers do (NPCs only: the ego,
+  standing at its line, waits for the next green -- pulling away on a yellow, it reached the line on
+  red);
 * a grant is given back when the movement turns red before the vehicle reaches its line and it can
   still stop comfortably; the ego gives it back already at yellow (a grant taken on the last of the
   green, then slowing for its turn, would otherwise reach the line on red), unless it is pulling
-  away from the line (below ``YELLOW_REVOKE_MS``);
+  away from the line (``STANDING_MS`` to ``YELLOW_REVOKE_MS``): a grant held standing at the line
+  (for a pedestrian crossing in front) is given back too, since pulling away on the yellow it reached
+  the line on red;
 * a head that has waited more than ``deadlock_s`` ignores priorities (still never a conflict);
 * with ``claim_s`` set (``sim=two_lane`` sets it; off by default, so single-lane towns drive as they
   were measured), a head that has waited more than ``claim_s`` at its line on a movement that may go
@@ -39,10 +43,12 @@ it moves over, row 0's ``lat``), it straddles both: it follows the vehicle ahead
 the vehicle behind it in either lane follows it. Without that, a car that pulled out from behind the
 stopped ego drove into its rear while moving over (6 of 7 collisions in 100 two-lane episodes).
 
-NPCs let the ego in: while it waits to change into a side lane for its turn (``ego_merge_lane``), an
-NPC behind it in that lane, within ``MERGE_COURTESY_M``, that can still stop comfortably short of the
-slot beside the ego stops there, ``MERGE_ROOM_M`` behind it. In a queue at a light the side lane
-otherwise never had a gap beside the ego, and it stood there until the episode ended ``stuck``.
+NPCs let the ego in: while it waits to change into a side lane for its turn, or to return from the
+opposite lane after an overtake (``ego_merge_lane``, with ``ego_merge_s`` its position along that
+lane), an NPC behind it in that lane, within ``MERGE_COURTESY_M``, that can still stop comfortably
+short of the slot beside the ego stops there, ``MERGE_ROOM_M`` behind it. In a queue at a light the
+lane otherwise never had a gap beside the ego (the queue moves up as one), and it stood there until
+the episode ended ``stuck``.
 
 Row 0 is the ego: the world writes its lane position and speed, and it takes part in occupancy,
 leader look-up and admission exactly like an NPC, but it is not integrated here.
@@ -68,6 +74,10 @@ MOUTH_M = 8.0
 #: m/s above which the ego gives a junction grant back when its light turns yellow and it can still
 #: stop comfortably; slower, it is pulling away from the line and goes on.
 YELLOW_REVOKE_MS = 2.0
+
+#: m/s below which a vehicle counts as standing (its wait at the line runs; the ego standing on a
+#: grant gives it back at yellow).
+STANDING_MS = 0.5
 
 #: Metres of extra standstill gap an NPC keeps to the ego when the ego faces it in its lane (an
 #: overtake that could not return in time): the room the ego needs to swing back into its own lane.
@@ -205,7 +215,8 @@ class Traffic:
         self.next_lane = self._choose_next(self.lane)
         self.ego_on_route = True  # False while the ego drives in the opposite lane (it asks for no admission)
         self.ego_may_enter = True  # False while the ego must still change lanes for its movement
-        self.ego_merge_lane = -1  # the side lane the ego waits to change into (NPCs there let it in)
+        self.ego_merge_lane = -1  # the lane the ego waits to merge into (NPCs there let it in)
+        self.ego_merge_s = 0.0  # the ego's arc length along that lane
         self.yielding = np.zeros(m, bool)  # rows stopping to let the ego in (they do not change lanes)
 
     @property
@@ -316,7 +327,7 @@ class Traffic:
         leader, gap = self._diverging_leaders(tail, first_id, leader, gap)
         leader, gap = self._let_ego_in(leader, gap)
         leader, gap = self._straddling(leader, gap)
-        gap = np.where((leader == 0) & ~self.ego_on_route, gap - HEAD_ON_M, gap)
+        gap = np.where((leader == 0) & ~self.ego_on_route & ~self.yielding, gap - HEAD_ON_M, gap)
         lead_v = np.where(leader >= 0, self.v[np.maximum(leader, 0)], 0.0)
         # Stop line: a vehicle not admitted stops 1 m before the end of a road lane.
         line = np.where(
@@ -361,13 +372,13 @@ class Traffic:
         return ahead, behind
 
     def _let_ego_in(self, leader: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """NPCs behind the ego in the lane it waits to change into stop short of the slot beside it."""
+        """NPCs behind the ego in the lane it waits to merge into stop short of the slot beside it."""
         self.yielding = np.zeros(len(self.s), bool)
         if self.ego_merge_lane < 0:
             return leader, gap
-        s, v = self.s, self.v
-        room = s[0] - s - 0.5 * (self.length + self.length[0]) - MERGE_ROOM_M
-        yielding = (self.lane == self.ego_merge_lane) & (s < s[0]) & (s > s[0] - MERGE_COURTESY_M)
+        s, v, ego_s = self.s, self.v, self.ego_merge_s
+        room = ego_s - s - 0.5 * (self.length + self.length[0]) - MERGE_ROOM_M
+        yielding = (self.lane == self.ego_merge_lane) & (s < ego_s) & (s > ego_s - MERGE_COURTESY_M)
         yielding &= (room >= v**2 / (2.0 * self.p.b_comf)) & (room < gap)
         yielding[0] = False
         self.yielding = yielding
@@ -487,14 +498,16 @@ class Traffic:
         # A grant taken on green / yellow is given back when the movement turns red while the
         # vehicle is still before its line and can stop comfortably (it would run the red otherwise);
         # NPCs keep it through the all-red clearance, which exists to let them clear the junction.
-        # The ego gives a moving grant back at yellow too, as a driver stops for a yellow it can stop for.
+        # The ego gives its grant back at yellow too (unless pulling away), as a driver stops for a
+        # yellow it can stop for.
         late = self.admitted & on_road & (signal == RED) & (~clearing[self.next_lane] | ego)
-        late |= self.admitted & on_road & ego & (signal == YELLOW) & (v > YELLOW_REVOKE_MS)
+        pulling_away = (v >= STANDING_MS) & (v <= YELLOW_REVOKE_MS)
+        late |= self.admitted & on_road & ego & (signal == YELLOW) & ~pulling_away
         self.admitted &= ~(late & (to_end > v**2 / (2.0 * p.b_comf) + 0.5))
         heads = on_road & (self.leader_in_lane() < 0) & ~self.admitted
         heads[0] &= self.ego_on_route & self.ego_may_enter
         near = heads & (to_end < v**2 / (2.0 * p.b_comf) + 10.0)
-        self.wait = np.where(near & (v < 0.5), self.wait + dt, np.where(near, self.wait, 0.0))
+        self.wait = np.where(near & (v < STANDING_MS), self.wait + dt, np.where(near, self.wait, 0.0))
         waited = self.wait >= 1.0
         # A left turner that has waited at the line may clear the junction in the all-red -- an NPC
         # habit the ego does not share: for it that is a red-light entry. Others at a red neither go
@@ -512,13 +525,16 @@ class Traffic:
             conn = self.next_lane[k]
             if self._claimed(k, conn, claimants):
                 continue
-            if signal[k] == YELLOW and to_end[k] > v[k] ** 2 / (2.0 * p.b_comf) and not waited[k]:
-                continue  # stop for the yellow -- unless it cannot, or it has been waiting at the line
+            if signal[k] == YELLOW and to_end[k] > v[k] ** 2 / (2.0 * p.b_comf) and (ego[k] or not waited[k]):
+                continue  # stop for the yellow -- unless it cannot, or (an NPC) it has waited at the line
             if (town.conflicts[conn] & occupied).any():
                 continue
             exit_lane = self._succ[conn, 0]
             first = self._first_id[exit_lane]
-            if first >= 0 and v[first] < 2.0 and s[first] < self.length[first] + self.length[k] + 2.0:
+            room = self.length[first] + self.length[k] + 2.0
+            if first == 0 and not self.ego_on_route:
+                room += HEAD_ON_M  # the ego faces it there: it would stop short of it inside the box
+            if first >= 0 and v[first] < 2.0 and s[first] < room:
                 continue  # the exit is jammed: do not block the box
             if self.wait[k] < p.deadlock_s and self._must_yield(k, conn, green):
                 continue

@@ -32,6 +32,10 @@ EGO_COLOR = np.array([[250, 250, 40]], np.uint8)
 #: Metres ahead within which a pedestrian on the road stops a vehicle.
 PED_LOOKAHEAD_M = 25.0
 
+#: m/s below which the ego counts as waiting to merge (into a side lane for its turn, or back into
+#: its own lane from an overtake), so that the NPCs behind the slot beside it let it in.
+MERGE_WAIT_MS = 3.0
+
 
 @dataclass
 class Events:
@@ -176,7 +180,10 @@ class World:
             opp = int(town.opposite[self.lane])
             t.lane[0], t.s[0], t.v[0] = opp, town.length[opp] - self.lane_s, -self.ego.speed
             t.next_lane[0] = town.successors[opp][0]
-            t.ego_on_route, t.ego_may_enter, t.ego_merge_lane = False, False, -1
+            t.ego_on_route, t.ego_may_enter = False, False
+            # slow there (waiting to return from an overtake): its own lane's NPCs let it back in
+            t.ego_merge_lane = self.lane if self.ego.speed < MERGE_WAIT_MS else -1
+            t.ego_merge_s = self.lane_s
             t.lat[0] = 0.0
             return
         t.lane[0], t.s[0], t.v[0] = self.lane, self.lane_s, self.ego.speed
@@ -193,8 +200,9 @@ class World:
         t.ego_on_route, t.ego_may_enter = True, not changing
         # waiting to change lanes (slow, or near the junction): the side lane's NPCs let it in
         to_end = town.length[self.lane] - self.lane_s
-        waiting = changing and (self.ego.speed < 3.0 or to_end < 40.0)
+        waiting = changing and (self.ego.speed < MERGE_WAIT_MS or to_end < 40.0)
         t.ego_merge_lane = self.route.pending_change(self.route_index) if waiting else -1
+        t.ego_merge_s = self.lane_s
 
     def _vehicle_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(N+1, 2) positions and (N+1,) headings of all vehicles, row 0 = the ego's true pose."""
