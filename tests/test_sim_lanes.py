@@ -9,12 +9,16 @@ import pytest
 from mtlfd.data.annotators import PrimitiveAnnotator
 from mtlfd.names import COMMANDS, PRIMITIVES
 from mtlfd.plugins import load_builtins
+from mtlfd.registries import EXPERTS
+from mtlfd.sim.config import SimConfig
+from mtlfd.sim.dynamics import EgoState
 from mtlfd.sim.expert import BACK, OUT
-from mtlfd.sim.planner import plan_route
+from mtlfd.sim.planner import pass_through, plan_route
 from mtlfd.sim.rollout import Demonstrator, demonstrate
 from mtlfd.sim.state import GREEN
 from mtlfd.sim.town import LEFT, RIGHT, build_grid_town
 from mtlfd.sim.traffic import FAR_M, Traffic, TrafficParams
+from mtlfd.sim.world import World
 
 load_builtins("sim")  # register at import: the conftest restores registries after every test
 TWO_LANES = {"type": "grid", "seed": 0, "nx": 3, "ny": 2, "block_length": 160.0, "lanes": 2}
@@ -62,6 +66,56 @@ def test_a_route_changes_lanes_along_the_road_to_reach_its_turn() -> None:
     s = town.length[start] - 10.0  # near the junction the command is the turn after the change
     assert route.command(0, s, 30.0) == town.turn[turn]
     assert route.command(0, 25.0, 30.0) == COMMANDS.index("follow")
+
+
+def test_a_route_passed_through_a_side_lane_keeps_its_length_and_rejoins_for_its_turn() -> None:
+    town = build_grid_town(**{k: v for k, v in TWO_LANES.items() if k != "type"})
+    rng = np.random.default_rng(0)
+    for start in town.road_lane_ids:
+        route = plan_route(town, int(start), 10.0, rng, 1)
+        if route.pending_change(0) < 0 and route.next_road_step(0) + 1 < len(route.lanes):
+            break
+    side = int(next(x for x in town.side_lanes[route.lanes[0]] if x >= 0))
+    passed = pass_through(route, 0, side)
+    assert passed.lanes[1] == side and passed.goal_s == route.goal_s
+    rest = list(route.lanes[route.next_road_step(0) + 1 :])  # from the road past the junction on
+    assert list(passed.lanes[-len(rest) :]) == rest
+    for a, b in zip(passed.lanes[:-1], passed.lanes[1:], strict=True):  # a drivable lane sequence
+        assert b in town.successors[a] or town.is_lane_change(int(a), int(b))
+    with pytest.raises(ValueError, match="is not a side lane of route lane"):
+        pass_through(route, 0, int(route.lanes[0]))
+
+
+def _behind_a_broken_down_car_on_two_lanes() -> tuple[World, float]:
+    """A two-lane town world: the ego 10 m into a long route lane with no lane change due, at 3 m/s;
+    one NPC stopped for good 35 m ahead of it on that lane; (world, the NPC's arc length)."""
+    cfg = SimConfig.from_mapping({"town": TWO_LANES, "n_vehicles": 1, "n_pedestrians": 0, "render": False})
+    for seed in range(50):
+        world = World(cfg, seed=seed)
+        lane = int(world.route.lanes[0])
+        if world.town.length[lane] > 150 and world.route.pending_change(0) < 0:
+            break
+    ln = world.town.lanes[lane]
+    x, y = ln.position(10.0, 0.0)
+    world.ego = EgoState(float(x), float(y), float(ln.heading_at(10.0)), 3.0)
+    t = world.traffic
+    t.lane[1], t.s[1], t.v[1], t.stop_timer[1] = lane, 45.0, 0.0, 1e9
+    world.route_index = 0
+    world.refresh()
+    return world, 45.0
+
+
+def test_the_expert_passes_a_stopped_car_through_a_side_lane_in_its_own_direction() -> None:
+    """On two lanes per direction it passes by a lane change, never entering the opposite lane."""
+    world, car_s = _behind_a_broken_down_car_on_two_lanes()
+    expert = EXPERTS.build({"type": "rule_based"})
+    for _ in range(6 * 20):
+        controls = expert(world)
+        for _ in range(2):
+            assert not world.step(controls, 1 / 12).collision
+            assert not world.in_opposite_lane
+    assert expert.side_passes == 1 and expert.overtakes == 0
+    assert world.route_s > car_s + 10.0  # past the car
 
 
 def _episode_with_a_lane_change() -> tuple[list, int]:

@@ -26,6 +26,12 @@
   new lane's centre (``back``), the same two phases as an overtake, so the primitives label a cut_out
   and then a cut_in. Without a gap it waits ``CHANGE_WAIT_M`` before the lane's end. It does not
   overtake while a lane change is due.
+* **Passing in its own direction** on multi-lane roads: behind a queue it would overtake, it first
+  looks for a side lane in its own direction (the left one first) with a lane change's gap beside
+  it. With one, it re-plans its route through that lane (:func:`mtlfd.sim.planner.pass_through`) and
+  changes into it; the new route changes back past the queue only where its next turn leaves from
+  the lane it left (the lane change rules give the room: ``CHANGE_BACK_M`` to the car it passed).
+  Without one, it overtakes through the opposite lane as on a one-lane road (from the inner lane).
 """
 
 from __future__ import annotations
@@ -111,6 +117,7 @@ class RuleBasedExpert:
         self.holding_back = False  # behind a passable queue, waiting for a gap in oncoming traffic
         self.changing_to: int = -1  # the side lane of a lane change under way
         self.lane_changes = 0
+        self.side_passes = 0  # passes through a side lane in its own direction (multi-lane roads)
 
     @property
     def manoeuvre(self) -> int:
@@ -291,7 +298,15 @@ class RuleBasedExpert:
         t, town = world.traffic, world.town
         self.holding_back = False
         if self.state == KEEP:
-            if self._should_overtake(world):
+            pass_m = self._pass_distance(world)
+            self.holding_back = pass_m is not None
+            if pass_m is None:
+                return
+            side = self._side_lane_to_pass(world)
+            if side >= 0:  # the lane change machinery drives it from the next period on
+                world.pass_through(side)
+                self.holding_back, self.side_passes = False, self.side_passes + 1
+            elif self._should_overtake(world, pass_m):
                 self.state, self.passing = OUT, self._queue_head(world)[0]
                 self.overtakes += 1
         elif self.state == OUT:
@@ -340,7 +355,7 @@ class RuleBasedExpert:
         """
         t, town = world.traffic, world.town
         lane = world.lane
-        if town.is_connector[lane] or town.opposite[lane] < 0:
+        if town.is_connector[lane]:
             return None
         head, count = self._queue_head(world)
         if head < 1 or count > MAX_QUEUE or t.gap[0] > max(OVERTAKE_LOOK_M, 2.0 * world.ego.speed):
@@ -359,12 +374,22 @@ class RuleBasedExpert:
             return None
         return pass_m
 
-    def _should_overtake(self, world: World) -> bool:
-        """A passable queue ahead (:meth:`_pass_distance`), room to swing out, and an oncoming gap that
-        exceeds the pass distance plus what the oncoming car drives meanwhile (a time-gap test)."""
-        pass_m = self._pass_distance(world)
-        self.holding_back = pass_m is not None
-        if pass_m is None or world.traffic.gap[0] < SWING_M:
+    def _side_lane_to_pass(self, world: World) -> int:
+        """The side lane in the ego's own direction to pass a passable queue through (the left one
+        first), when it has room beside the ego (:meth:`_change_clear`) and the ego room to swing out;
+        -1 otherwise (one-lane roads: always)."""
+        if world.traffic.gap[0] < SWING_M:
+            return -1
+        for side in world.town.side_lanes[world.lane]:
+            if side >= 0 and self._change_clear(world, int(side)):
+                return int(side)
+        return -1
+
+    def _should_overtake(self, world: World, pass_m: float) -> bool:
+        """Through the opposite lane, past a passable queue ``pass_m`` metres long: room to swing out,
+        and an oncoming gap that exceeds the pass distance plus what the oncoming car drives meanwhile
+        (a time-gap test)."""
+        if world.traffic.gap[0] < SWING_M or world.town.opposite[world.lane] < 0:
             return False
         gap, closing = self._oncoming(world)
         return gap > pass_m + max(-closing, 0.0) * self._pass_time(world, pass_m) + SAFETY_M

@@ -8,7 +8,8 @@ it, ``follow`` otherwise (paper: the command is the route's next manoeuvre).
 On multi-lane roads a route may change lanes along a road (:meth:`Town.shortest_path`): the side lane
 follows the lane it leaves in ``lanes`` with the *same* ``start_s`` (parallel lanes share their arc
 length), and where along the road the change happens is up to the driver; the world moves the route
-on to the side lane when the ego's centre crosses into it.
+on to the side lane when the ego's centre crosses into it. To pass a car in its own direction, the
+expert re-plans the route through a side lane (:func:`pass_through`).
 """
 
 from __future__ import annotations
@@ -95,10 +96,38 @@ def plan_route(town: Town, start_lane: int, start_s: float, rng: np.random.Gener
     for _ in range(n_goals):
         goal = int(rng.choice(roads[roads != lanes[-1]]))
         lanes += town.shortest_path(lanes[-1], goal)[1:]
+    return _route_from_lanes(town, lanes, -start_s)
+
+
+def pass_through(route: Route, index: int, side: int) -> Route:
+    """The route changed into ``side``, a side lane of route lane ``index``, to pass a car ahead in the
+    driver's own direction; from the side lane on, the shortest path to the road lane the route
+    entered after this road's junction (back into the lane it left when the turn leaves from there),
+    then the rest of the route as it was. Arc lengths, and so the goal, stay where they were.
+
+    Raises:
+        ValueError: if ``side`` is not a side lane of route lane ``index``, or a lane change along
+            this road is already due.
+    """
+    town, lanes = route.town, [int(lane) for lane in route.lanes]
+    if not town.is_lane_change(lanes[index], side):
+        raise ValueError(f"lane {side} is not a side lane of route lane {lanes[index]}")
+    if route.pending_change(index) >= 0:
+        raise ValueError(f"route lane {lanes[index]} already changes lanes along its road")
+    junction = route.next_road_step(index)
+    if junction + 1 < len(lanes):  # rejoin the route on the road after the junction
+        path, rest = town.shortest_path(side, lanes[junction + 1]), lanes[junction + 2 :]
+    else:  # the goal is on this road
+        path, rest = town.shortest_path(side, lanes[-1]), []
+    return _route_from_lanes(town, lanes[: index + 1] + path + rest, float(route.start_s[0]))
+
+
+def _route_from_lanes(town: Town, lanes: list[int], first_start_s: float) -> Route:
+    """A route over ``lanes``, its first lane starting at route arc length ``first_start_s``."""
     lanes_arr = np.array(lanes)
     lengths = town.length[lanes_arr]
     changes = [town.is_lane_change(int(a), int(b)) for a, b in itertools.pairwise(lanes_arr)]
     lengths[:-1][np.array(changes, bool)] = 0.0  # the side lane starts where the lane it leaves does
-    start = np.concatenate([[0.0], np.cumsum(lengths[:-1])]) - start_s
+    start = np.concatenate([[0.0], np.cumsum(lengths[:-1])]) + first_start_s
     goal_s = float(start[-1] + 0.5 * lengths[-1])
     return Route(lanes_arr, start, goal_s, town)

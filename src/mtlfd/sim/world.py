@@ -20,7 +20,7 @@ from mtlfd.sim import dynamics
 from mtlfd.sim.config import SimConfig, get_sidewalks, get_town
 from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M, EgoState
 from mtlfd.sim.pedestrians import PED_SIZE_M, Pedestrians
-from mtlfd.sim.planner import Route, plan_route
+from mtlfd.sim.planner import Route, pass_through, plan_route
 from mtlfd.sim.signals import Signals
 from mtlfd.sim.state import GREEN, RED, Agents, TrafficLights, WorldSnapshot
 from mtlfd.sim.town import LEFT, RIGHT
@@ -136,6 +136,12 @@ class World:
         self.stopped_s = self.stopped_s + dt if self.ego.speed < 0.1 else 0.0
         self.events = self._detect()
         return self.events
+
+    def pass_through(self, side: int) -> None:
+        """Re-plans the route through ``side``, a side lane of the ego's lane, to pass a car ahead in its
+        own direction (:func:`mtlfd.sim.planner.pass_through`); the route's length and goal stay."""
+        self.route = pass_through(self.route, self.route_index, side)
+        self._sync_ego_row()
 
     def _track_route(self) -> None:
         """Updates the route index, the arc length on the current lane and the lateral offset (+ right).
