@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mtlfd.data.annotators import PrimitiveAnnotator
-from mtlfd.names import PRIMITIVES
+from mtlfd.names import AFFORDANCES, PRIMITIVES
 from mtlfd.plugins import load_builtins
 from mtlfd.registries import EXPERTS
 from mtlfd.sim.affordances import affordances
@@ -200,6 +200,28 @@ def test_a_stopped_queue_at_a_red_light_is_not_overtaken(gap_in_queue, last_car_
         assert expert.manoeuvre == KEEP and world.lateral > -1.0
     assert world.lights[world.route.lanes[1]] == RED and world.ego.speed < 0.2  # it waits in the queue
     assert length - last_car_s - back_m < world.lane_s < length - last_car_s - 4.0
+
+
+@pytest.mark.parametrize("scene", ["broken_down", "queue_at_red", "queue_with_gap"])
+def test_lead_passable_marks_the_cars_the_expert_passes_not_those_it_waits_behind(scene):
+    """The label is the expert's pass rule: 1 behind a broken-down car mid-block (within 25 m), 0
+    behind a queue held at a red light, also at the tail of one with a gap in it."""
+    if scene == "broken_down":
+        world = _behind_a_broken_down_car()
+    else:
+        world, _ = _behind_a_queue_at_a_red_light(gap_in_queue=scene == "queue_with_gap")
+    expert = EXPERTS.build({"type": "rule_based"})
+    for _ in range(6 * 15):  # drive up to within 20 m of the car ahead
+        if world.traffic.gap[0] < 20.0:
+            break
+        controls = expert(world)
+        for _ in range(2):
+            world.step(controls, 1 / 12)
+    assert world.traffic.gap[0] < 20.0
+    assert expert.overtakes == int(scene == "broken_down")  # what the expert does with such a car
+    values, mask = affordances(world)
+    passable = AFFORDANCES.index("lead_passable")
+    assert mask[passable] and values[passable] == float(scene == "broken_down")
 
 
 def test_a_returning_ego_drops_back_behind_a_car_driving_beside_it():

@@ -140,6 +140,7 @@ def run_episode(cfg: dict, seed: int) -> dict:
         "completion": world.route_completion,
         "overtakes": demo.expert.overtakes,
         "lane_changes": demo.expert.lane_changes,
+        "side_passes": demo.expert.side_passes,
         "npc_lane_changes": world.traffic.lane_changes,
         "npcs": world.traffic.n,
         "record_hz": demo.cfg.record_hz,
@@ -205,14 +206,15 @@ def summarise(episodes: list[dict]) -> dict:
 
 
 def lane_change_rates(episodes: list[dict]) -> dict:
-    """The ego's lane changes along the road per km it drove, and the NPCs' per NPC-minute (multi-lane
-    towns; 0 where every road has one lane per direction). Episodes recorded before lane changes
-    existed count as none."""
+    """The ego's lane changes along the road per km it drove (and how many of them began a pass in its
+    own direction), and the NPCs' per NPC-minute (multi-lane towns; 0 where every road has one lane
+    per direction). Episodes recorded before lane changes or side passes existed count as none."""
     km = sum(e["completion"] * e["route_m"] for e in episodes) / 1000.0
     npc_minutes = sum(e.get("npcs", 0) * e["frames"] / e.get("record_hz", 1.0) for e in episodes) / 60.0
     ego = sum(e.get("lane_changes", 0) for e in episodes)
     npc = sum(e.get("npc_lane_changes", 0) for e in episodes)
     return {
+        "side_passes": int(sum(e.get("side_passes", 0) for e in episodes)),
         "lane_changes": int(ego),
         "lane_changes_per_km": ego / km if km else 0.0,
         "npc_lane_changes_per_npc_minute": npc / npc_minutes if npc_minutes else 0.0,
@@ -273,6 +275,7 @@ def markdown(s: dict) -> str:
             f"{s.get('lane_changes', 0)} = {s.get('lane_changes_per_km', 0.0):.2f} per km driven; "
             f"{s.get('npc_lane_changes_per_npc_minute', 0.0):.2f} per NPC-minute",
         ),
+        ("passes through a side lane in its own direction (ego)", str(s.get("side_passes", 0))),
         ("frames with noise on", f"{100 * s['noise_share']:.0f} %"),
         (
             "mean abs(executed - clean), noise on / off",

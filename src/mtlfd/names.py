@@ -25,8 +25,9 @@ PAPER_AFFORDANCES: tuple[str, ...] = (
 #: Beyond the paper: the labels that stopping and going need (docs/labels.md, "Stop-and-go labels").
 #: The state of the signal for the movement the route takes at the next signalled junction (one-hot:
 #: ``light_arrow`` = green by a turn arrow while the ball is not), the distance to its stop line,
-#: closing speed and inverse time-to-collision to the lead, CAL's hazard-stop flag, and the distance to
-#: the nearest vehicle in (or entering) the next junction on another approach.
+#: closing speed and inverse time-to-collision to the lead, CAL's hazard-stop flag, the distance to
+#: the nearest vehicle in (or entering) the next junction on another approach, and whether the lead is
+#: a car to pass rather than to wait behind (it stands or crawls mid-block, nothing holding it).
 STOP_GO_AFFORDANCES: tuple[str, ...] = (
     "light_red",
     "light_yellow",
@@ -37,6 +38,7 @@ STOP_GO_AFFORDANCES: tuple[str, ...] = (
     "lead_inverse_ttc",
     "hazard_stop",
     "junction_conflict_distance",
+    "lead_passable",
 )
 
 #: Every affordance a dataset stores, in order: the paper's 13, then the stop-and-go labels.
@@ -46,8 +48,15 @@ AFFORDANCES: tuple[str, ...] = PAPER_AFFORDANCES + STOP_GO_AFFORDANCES
 #: read by the control path. ``paper`` is the paper's Table 1.
 LABEL_SETS: dict[str, tuple[str, ...]] = {"paper": PAPER_AFFORDANCES, "stop_go": AFFORDANCES}
 
-#: Affordances that are 0/1 flags (light states, hazard stop).
-FLAG_AFFORDANCES: tuple[str, ...] = ("light_red", "light_yellow", "light_green", "light_arrow", "hazard_stop")
+#: Affordances that are 0/1 flags (light states, hazard stop, a lead to pass).
+FLAG_AFFORDANCES: tuple[str, ...] = (
+    "light_red",
+    "light_yellow",
+    "light_green",
+    "light_arrow",
+    "hazard_stop",
+    "lead_passable",
+)
 #: Cap of ``lead_inverse_ttc`` (1/s): a time-to-collision under 0.5 s is "now".
 INVERSE_TTC_CAP: float = 2.0
 

@@ -16,7 +16,8 @@ from mtlfd.names import AFFORDANCES, CONTROLS, PRIMITIVES
 
 #: Bump on any change to :data:`ARRAYS` (name, dtype, trailing shape) or to the card layout.
 #: 3: the affordances gained the stop-and-go labels (``names.STOP_GO_AFFORDANCES``), 13 -> 22 columns.
-SCHEMA_VERSION: int = 3
+#: 4: ``lead_passable``, the lead is a car the expert would pass (22 -> 23 columns).
+SCHEMA_VERSION: int = 4
 
 #: Frames per chunk of the image arrays: a 6-frame window touches at most two chunks, so a random
 #: window read never decodes a whole episode.

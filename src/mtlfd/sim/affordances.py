@@ -36,6 +36,11 @@ The stop-and-go labels (``names.STOP_GO_AFFORDANCES``):
 * ``junction_conflict_distance``: metres from the ego to the nearest seen vehicle inside the next
   junction, or on another of its approaches within ``APPROACH_M`` of the stop line, while that
   junction is within the cap.
+* ``lead_passable``: 1 when the car ahead (or a queue of up to three) is one the expert would pass
+  (:func:`mtlfd.sim.expert.pass_distance`): its head stands or crawls mid-block, no light, stop line,
+  pedestrian or car ahead of it holds it, it is within ``max(25 m, 2 s)`` of the ego and far enough
+  from the junction to pass. The expert holds back behind such a car with room to swing out, then
+  overtakes when the way is clear; behind any other it waits. Always valid.
 
 Missing entries are filled with ``DISTANCE_CAP_M`` for distances and 0 for speeds, and their mask is
 False (mask True = something is there); values are clipped to the caps.
@@ -49,6 +54,7 @@ import numpy as np
 
 from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, INVERSE_TTC_CAP, SPEED_CAP_MS, STOP_REASONS
 from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M
+from mtlfd.sim.expert import pass_distance
 from mtlfd.sim.state import GREEN, RED, YELLOW
 from mtlfd.sim.town import LEFT, RIGHT
 from mtlfd.sim.world import World
@@ -106,6 +112,7 @@ def affordances(world: World) -> tuple[np.ndarray, np.ndarray]:
     hazard = (inverse_ttc or 0.0) > 1.0 / HAZARD_TTC_S or pedestrian_in_path(world, braking_m)
     put("hazard_stop", float(hazard), 1.0)
     put("junction_conflict_distance", junction_conflict(world))
+    put("lead_passable", float(pass_distance(world) is not None), 1.0)
     return values, mask
 
 

@@ -298,7 +298,7 @@ class RuleBasedExpert:
         t, town = world.traffic, world.town
         self.holding_back = False
         if self.state == KEEP:
-            pass_m = self._pass_distance(world)
+            pass_m = pass_distance(world)
             self.holding_back = pass_m is not None
             if pass_m is None:
                 return
@@ -307,7 +307,7 @@ class RuleBasedExpert:
                 world.pass_through(side)
                 self.holding_back, self.side_passes = False, self.side_passes + 1
             elif self._should_overtake(world, pass_m):
-                self.state, self.passing = OUT, self._queue_head(world)[0]
+                self.state, self.passing = OUT, queue_head(world)[0]
                 self.overtakes += 1
         elif self.state == OUT:
             k = self.passing
@@ -329,50 +329,6 @@ class RuleBasedExpert:
         if k < 0 or t.lane[k] != world.lane:
             return True
         return world.lane_s > t.s[k] + 0.5 * t.length[k] + LENGTH_M + RETURN_M
-
-    def _queue_head(self, world: World) -> tuple[int, int]:
-        """(row, count) of the first vehicle of the queue the ego is behind on its lane (-1 if none).
-
-        The queue is the chain of vehicles on the ego's lane each closer than ``QUEUE_GAP_M`` behind
-        the next; its head is the first one with a longer gap ahead of it (or held by an obstacle).
-        """
-        t = world.traffic
-        head, count = int(t.leader[0]), 1
-        if head < 1 or t.lane[head] != world.lane:
-            return -1, 0
-        while True:
-            nxt = int(t.leader[head])
-            if nxt < 1 or t.lane[nxt] != world.lane or t.gap[head] >= QUEUE_GAP_M or count > MAX_QUEUE:
-                return head, count
-            head, count = nxt, count + 1
-
-    def _pass_distance(self, world: World) -> float | None:
-        """Metres to drive to pass the queue ahead, or None when it is not one to pass.
-
-        Passable: up to ``MAX_QUEUE`` vehicles on the ego's road lane with a stopped or much slower
-        head that no stop line, light or pedestrian holds, far enough from the junction that the ego
-        can return ``RETURN_M`` past the head with 20 m of road to spare.
-        """
-        t, town = world.traffic, world.town
-        lane = world.lane
-        if town.is_connector[lane]:
-            return None
-        head, count = self._queue_head(world)
-        if head < 1 or count > MAX_QUEUE or t.gap[0] > max(OVERTAKE_LOOK_M, 2.0 * world.ego.speed):
-            return None
-        slow_v = SLOW_FRACTION * town.speed_limit[lane]
-        slow = t.stop_timer[head] > 0 or t.v[head] < slow_v
-        # Held: something close ahead of the head (a stop line, a light, a pedestrian, a car on the
-        # next lane), the head stands near the junction, or the next car ahead on the lane is also
-        # stopped or crawling (a queue at a light with a gap in it, which moves off as one) -- then
-        # it is a queue to wait in. Passing one left the ego beside it with no slot to return to.
-        ahead = int(t.leader[head])
-        queued_ahead = ahead >= 1 and t.lane[ahead] == lane and t.v[ahead] < slow_v
-        held = t.gap[head] < QUEUE_GAP_M or town.length[lane] - t.s[head] < 45.0 or queued_ahead
-        pass_m = float(t.s[head] + 0.5 * t.length[head] - world.lane_s + 1.5 * LENGTH_M + RETURN_M)
-        if not slow or held or town.length[lane] - world.lane_s < pass_m + 20.0:
-            return None
-        return pass_m
 
     def _side_lane_to_pass(self, world: World) -> int:
         """The side lane in the ego's own direction to pass a passable queue through (the left one
@@ -466,6 +422,53 @@ class RuleBasedExpert:
             for c in np.flatnonzero(town.is_connector):
                 self._feeder.setdefault(town.successors[c][0], []).append(int(c))
         return self._feeder.get(lane, [])
+
+
+def queue_head(world: World) -> tuple[int, int]:
+    """(row, count) of the first vehicle of the queue the ego is behind on its lane (-1 if none).
+
+    The queue is the chain of vehicles on the ego's lane each closer than ``QUEUE_GAP_M`` behind
+    the next; its head is the first one with a longer gap ahead of it (or held by an obstacle).
+    """
+    t = world.traffic
+    head, count = int(t.leader[0]), 1
+    if head < 1 or t.lane[head] != world.lane:
+        return -1, 0
+    while True:
+        nxt = int(t.leader[head])
+        if nxt < 1 or t.lane[nxt] != world.lane or t.gap[head] >= QUEUE_GAP_M or count > MAX_QUEUE:
+            return head, count
+        head, count = nxt, count + 1
+
+
+def pass_distance(world: World) -> float | None:
+    """Metres to drive to pass the queue ahead, or None when it is not one to pass.
+
+    Passable: up to ``MAX_QUEUE`` vehicles on the ego's road lane with a stopped or much slower
+    head that no stop line, light or pedestrian holds, far enough from the junction that the ego
+    can return ``RETURN_M`` past the head with 20 m of road to spare. The ``lead_passable`` label
+    (``mtlfd.sim.affordances``) is this rule: the queue the expert holds back behind, then passes.
+    """
+    t, town = world.traffic, world.town
+    lane = world.lane
+    if town.is_connector[lane]:
+        return None
+    head, count = queue_head(world)
+    if head < 1 or count > MAX_QUEUE or t.gap[0] > max(OVERTAKE_LOOK_M, 2.0 * world.ego.speed):
+        return None
+    slow_v = SLOW_FRACTION * town.speed_limit[lane]
+    slow = t.stop_timer[head] > 0 or t.v[head] < slow_v
+    # Held: something close ahead of the head (a stop line, a light, a pedestrian, a car on the
+    # next lane), the head stands near the junction, or the next car ahead on the lane is also
+    # stopped or crawling (a queue at a light with a gap in it, which moves off as one) -- then
+    # it is a queue to wait in. Passing one left the ego beside it with no slot to return to.
+    ahead = int(t.leader[head])
+    queued_ahead = ahead >= 1 and t.lane[ahead] == lane and t.v[ahead] < slow_v
+    held = t.gap[head] < QUEUE_GAP_M or town.length[lane] - t.s[head] < 45.0 or queued_ahead
+    pass_m = float(t.s[head] + 0.5 * t.length[head] - world.lane_s + 1.5 * LENGTH_M + RETURN_M)
+    if not slow or held or town.length[lane] - world.lane_s < pass_m + 20.0:
+        return None
+    return pass_m
 
 
 def _wrap(angle: float) -> float:
