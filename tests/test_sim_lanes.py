@@ -13,7 +13,7 @@ from mtlfd.registries import EXPERTS
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.dynamics import EgoState
 from mtlfd.sim.expert import BACK, OUT
-from mtlfd.sim.planner import pass_through, plan_route
+from mtlfd.sim.planner import change_into, plan_route
 from mtlfd.sim.rollout import Demonstrator, demonstrate
 from mtlfd.sim.state import GREEN
 from mtlfd.sim.town import LEFT, RIGHT, build_grid_town
@@ -68,7 +68,7 @@ def test_a_route_changes_lanes_along_the_road_to_reach_its_turn() -> None:
     assert route.command(0, 25.0, 30.0) == COMMANDS.index("follow")
 
 
-def test_a_route_passed_through_a_side_lane_keeps_its_length_and_rejoins_for_its_turn() -> None:
+def test_a_route_changed_into_a_side_lane_keeps_its_length_and_rejoins_for_its_turn() -> None:
     town = build_grid_town(**{k: v for k, v in TWO_LANES.items() if k != "type"})
     rng = np.random.default_rng(0)
     for start in town.road_lane_ids:
@@ -76,14 +76,14 @@ def test_a_route_passed_through_a_side_lane_keeps_its_length_and_rejoins_for_its
         if route.pending_change(0) < 0 and route.next_road_step(0) + 1 < len(route.lanes):
             break
     side = int(next(x for x in town.side_lanes[route.lanes[0]] if x >= 0))
-    passed = pass_through(route, 0, side)
+    passed = change_into(route, 0, side)
     assert passed.lanes[1] == side and passed.goal_s == route.goal_s
     rest = list(route.lanes[route.next_road_step(0) + 1 :])  # from the road past the junction on
     assert list(passed.lanes[-len(rest) :]) == rest
     for a, b in zip(passed.lanes[:-1], passed.lanes[1:], strict=True):  # a drivable lane sequence
         assert b in town.successors[a] or town.is_lane_change(int(a), int(b))
     with pytest.raises(ValueError, match="is not a side lane of route lane"):
-        pass_through(route, 0, int(route.lanes[0]))
+        change_into(route, 0, int(route.lanes[0]))
 
 
 def _behind_a_broken_down_car_on_two_lanes() -> tuple[World, float]:

@@ -28,9 +28,10 @@
   overtake while a lane change is due.
 * **Passing in its own direction** on multi-lane roads: behind a queue it would overtake, it first
   looks for a side lane in its own direction (the left one first) with a lane change's gap beside
-  it. With one, it re-plans its route through that lane (:func:`mtlfd.sim.planner.pass_through`) and
-  changes into it; the new route changes back past the queue only where its next turn leaves from
-  the lane it left (the lane change rules give the room: ``CHANGE_BACK_M`` to the car it passed).
+  it. With one, it changes into it as into a lane its route asks for; once its centre crosses, the
+  world re-plans the route from that lane (:func:`mtlfd.sim.planner.change_into`), which changes back
+  past the queue only where its next turn leaves from the lane it left (the lane change rules give
+  the room: ``CHANGE_BACK_M`` to the car it passed).
   Without one, it overtakes through the opposite lane as on a one-lane road (from the inner lane).
 """
 
@@ -303,9 +304,9 @@ class RuleBasedExpert:
             if pass_m is None:
                 return
             side = self._side_lane_to_pass(world)
-            if side >= 0:  # the lane change machinery drives it from the next period on
-                world.pass_through(side)
-                self.holding_back, self.side_passes = False, self.side_passes + 1
+            if side >= 0:  # a lane change the route does not ask for: the world re-plans on crossing
+                self.state, self.changing_to, self.holding_back = OUT, side, False
+                self.lane_changes, self.side_passes = self.lane_changes + 1, self.side_passes + 1
             elif self._should_overtake(world, pass_m):
                 self.state, self.passing = OUT, queue_head(world)[0]
                 self.overtakes += 1

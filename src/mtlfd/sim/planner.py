@@ -8,8 +8,9 @@ it, ``follow`` otherwise (paper: the command is the route's next manoeuvre).
 On multi-lane roads a route may change lanes along a road (:meth:`Town.shortest_path`): the side lane
 follows the lane it leaves in ``lanes`` with the *same* ``start_s`` (parallel lanes share their arc
 length), and where along the road the change happens is up to the driver; the world moves the route
-on to the side lane when the ego's centre crosses into it. To pass a car in its own direction, the
-expert re-plans the route through a side lane (:func:`pass_through`).
+on to the side lane when the ego's centre crosses into it. A driver that changes into a side lane the
+route does not (to pass a car in its own direction) gets the route re-planned from there
+(:func:`change_into`).
 """
 
 from __future__ import annotations
@@ -99,23 +100,21 @@ def plan_route(town: Town, start_lane: int, start_s: float, rng: np.random.Gener
     return _route_from_lanes(town, lanes, -start_s)
 
 
-def pass_through(route: Route, index: int, side: int) -> Route:
-    """The route changed into ``side``, a side lane of route lane ``index``, to pass a car ahead in the
-    driver's own direction; from the side lane on, the shortest path to the road lane the route
-    entered after this road's junction (back into the lane it left when the turn leaves from there),
-    then the rest of the route as it was. Arc lengths, and so the goal, stay where they were.
+def change_into(route: Route, index: int, side: int) -> Route:
+    """The route re-planned for a driver that changed from route lane ``index`` into ``side``, one of its
+    side lanes, where the route does not (passing a car in its own direction): from the side lane on,
+    the shortest path to the road lane the route entered after this road's junction (back into the
+    lane it left where the next turn leaves from there), then the rest of the route as it was. Arc
+    lengths, and so the goal, stay where they were.
 
     Raises:
-        ValueError: if ``side`` is not a side lane of route lane ``index``, or a lane change along
-            this road is already due.
+        ValueError: if ``side`` is not a side lane of route lane ``index``.
     """
     town, lanes = route.town, [int(lane) for lane in route.lanes]
     if not town.is_lane_change(lanes[index], side):
         raise ValueError(f"lane {side} is not a side lane of route lane {lanes[index]}")
-    if route.pending_change(index) >= 0:
-        raise ValueError(f"route lane {lanes[index]} already changes lanes along its road")
-    junction = route.next_road_step(index)
-    if junction + 1 < len(lanes):  # rejoin the route on the road after the junction
+    junction = route.next_road_step(index)  # past any lane change the route had planned here
+    if junction < len(lanes):  # rejoin the route on the road after the junction
         path, rest = town.shortest_path(side, lanes[junction + 1]), lanes[junction + 2 :]
     else:  # the goal is on this road
         path, rest = town.shortest_path(side, lanes[-1]), []

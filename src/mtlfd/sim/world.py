@@ -20,7 +20,7 @@ from mtlfd.sim import dynamics
 from mtlfd.sim.config import SimConfig, get_sidewalks, get_town
 from mtlfd.sim.dynamics import LENGTH_M, WIDTH_M, EgoState
 from mtlfd.sim.pedestrians import PED_SIZE_M, Pedestrians
-from mtlfd.sim.planner import Route, pass_through, plan_route
+from mtlfd.sim.planner import Route, change_into, plan_route
 from mtlfd.sim.signals import Signals
 from mtlfd.sim.state import GREEN, RED, Agents, TrafficLights, WorldSnapshot
 from mtlfd.sim.town import LEFT, RIGHT
@@ -137,26 +137,24 @@ class World:
         self.events = self._detect()
         return self.events
 
-    def pass_through(self, side: int) -> None:
-        """Re-plans the route through ``side``, a side lane of the ego's lane, to pass a car ahead in its
-        own direction (:func:`mtlfd.sim.planner.pass_through`); the route's length and goal stay."""
-        self.route = pass_through(self.route, self.route_index, side)
-        self._sync_ego_row()
-
     def _track_route(self) -> None:
         """Updates the route index, the arc length on the current lane and the lateral offset (+ right).
 
         The route moves on at a lane's end, and to a side lane it changes into (:mod:`planner`) once the
-        ego's centre has crossed the lane line towards it.
+        ego's centre has crossed the lane line towards it. A driver that crosses into a side lane the
+        route does not change into (passing a car in its own direction) gets the route re-planned from
+        that lane (:func:`mtlfd.sim.planner.change_into`): the route follows the driver.
         """
         town, lanes = self.town, self.route.lanes
         i = self.route_index
         while True:
             s, d = town.lanes[lanes[i]].local_coordinates(self.ego.position)
-            side = self.route.pending_change(i)
-            crossed = side >= 0 and (d < -0.5 * town.lane_width if side == town.side_lanes[lanes[i], 0]
-                                     else d > 0.5 * town.lane_width)  # fmt: skip
-            if crossed or (s > town.length[lanes[i]] and i + 1 < len(lanes)):
+            left, right = town.side_lanes[lanes[i]]
+            into = left if d < -0.5 * town.lane_width else right if d > 0.5 * town.lane_width else -1
+            if into >= 0 and into != self.route.pending_change(i):
+                self.route = change_into(self.route, i, int(into))
+                lanes = self.route.lanes
+            if into >= 0 or (s > town.length[lanes[i]] and i + 1 < len(lanes)):
                 i += 1
                 self.traffic.admitted[0] = False
                 continue
