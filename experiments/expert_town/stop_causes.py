@@ -3,11 +3,13 @@
     .venv/bin/python experiments/expert_town/stop_causes.py --town train --traffic dense --seed 2
     .venv/bin/python experiments/expert_town/stop_causes.py --town heldout --traffic regular --seed 1 \\
         --suite town
+    .venv/bin/python experiments/expert_town/stop_causes.py --suite town_full --town heldout2 --seed 100 \\
+        --index 6    # the 7th episode of (heldout2, navigation_dynamic/dense, seed 100)
 
 It drives one episode of a suite (``conf/suite/<suite>.yaml``; task ``navigation_dynamic`` unless
 ``--task``) with the expert through :func:`mtlfd.eval.runner.run_episode`, the same episode
-``mtlfd-evaluate suite=<suite> policy=expert 'suite.seeds=[SEED]' suite.episodes=1`` drives, and
-counts every frame by :func:`mtlfd.sim.affordances.stop_reason` (``moving`` when not stopped). It
+``mtlfd-evaluate suite=<suite> policy=expert 'suite.seeds=[SEED]' suite.episodes=<INDEX + 1>`` drives
+last, and counts every frame by :func:`mtlfd.sim.affordances.stop_reason` (``moving`` when not stopped). It
 also reports the NPCs' mean speed as a share of their lane's limit: in a jam the traffic, not the
 expert, sets the pace. This is how the expert's town-suite timeouts (``experiments/expert_town``) were traced.
 """
@@ -58,18 +60,21 @@ def main() -> None:
     parser.add_argument("--task", default="navigation_dynamic")
     parser.add_argument("--traffic", default="dense")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed")
+    parser.add_argument("--index", type=int, default=0, help="the episode's index within its seed (e<INDEX>)")
     args = parser.parse_args()
+    if args.index < 0:
+        parser.error(f"--index must be >= 0, got {args.index}")
     overrides = [
         f"suite={args.suite}",
         f"suite.seeds=[{args.seed}]",
-        "suite.episodes=1",
+        f"suite.episodes={args.index + 1}",
         f"suite.cells=[[{args.task},{args.traffic}]]",
         "paths.output_dir=/tmp/mtlfd-stop-causes",
     ]
     with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
         cfg = OmegaConf.to_container(compose("evaluate", overrides=overrides), resolve=True)
     suite = SUITES.build(cfg["suite"], sim={**cfg["sim"], "render": False})
-    spec = next((s for s in suite.episodes if s.town == args.town), None)
+    spec = next((s for s in suite.episodes if s.town == args.town and s.index == args.index), None)
     if spec is None:
         parser.error(f"suite '{args.suite}' has no town '{args.town}'")
     env = simlink.make_env(spec.sim)
