@@ -277,6 +277,10 @@ DEADLOCK_EPISODES = {
     "packed_queue_dense": ("town_full", "dense", 101, "heldout", 11),
     # ... or an NPC turned in to face it, stopped in the box and held the queue beside it at its line
     "blocked_box": ("town_full", "dense", 100, "heldout2", 6),
+    # ... or, with a car following 1.5 s behind it, it waited up to a few metres from its own line,
+    # then had no room to turn in before it
+    "line_ahead": ("town_full", "regular", 114, "heldout", 4),
+    "line_ahead_2": ("town_full", "regular", 114, "heldout2", 10),
 }
 
 

@@ -17,7 +17,8 @@
   drives in the pass time (a time-gap test at the closing speed), with room to return before the
   junction; it passes at the speed the gap allows and returns 8 m past the queue's head, dropping
   back behind a car that drives beside it; waiting to merge back, it stands where it can still swing
-  in, and a swing back once begun goes on. A queue whose head has another stopped car ahead of it
+  in (short of the oncoming car it faces and of its own lane's car or stop line ahead), and a swing
+  back once begun goes on. A queue whose head has another stopped car ahead of it
   is one to wait in, and a car still beside the ego in the opposite lane blocks the swing out.
 * **Lane changes** on multi-lane roads, where the route changes to a side lane to reach the lane its
   next turn leaves from: as soon as the side lane has a gap (``CHANGE_FRONT_M`` ahead and
@@ -206,8 +207,10 @@ class RuleBasedExpert:
                 oncoming = self._oncoming(world)[0]
                 if self._waiting_to_return(world):
                     # Wait where it can still swing back: standing nose to nose with an oncoming car
-                    # (which waits for the ego), it could not turn out of its way.
-                    oncoming -= SWING_M + 1.0 - self.min_gap_m
+                    # (which waits for the ego), it could not turn out of its way; standing close to
+                    # its own lane's line or car, it could not turn into its lane before them.
+                    room = SWING_M + 1.0 - self.min_gap_m
+                    gap, oncoming = gap - room, oncoming - room
                 gap = min(gap, oncoming)
         ped_gap = self._pedestrian_gap(world)
         if ped_gap < gap:
