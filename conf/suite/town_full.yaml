@@ -10,8 +10,9 @@ defaults:
 
 suite:
   type: town_full
-  # never used for development or tuning (100-104 held expert 7's run, whose failures expert 8 fixed)
-  seeds: [110, 111, 112, 113, 114]
+  # never used for development or tuning (100-104 held expert 7's run and 110-114 expert 8's first;
+  # their failures were traced, and the fixes are in expert 8)
+  seeds: [120, 121, 122, 123, 124]
   episodes: 34  # per (town, cell, seed)
   cells:
     - [straight, empty]
