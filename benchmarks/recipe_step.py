@@ -6,7 +6,9 @@ MTLfDModule, its Trainer with the default callbacks and CSV logger), for ``--ste
 and one validation pass, on the dataset given. Every fit runs in its own Python process with
 ``PYTHONPATH=<tree>/src`` and ``MTLFD_CONFIG_DIR=<tree>/conf``, so it runs that tree's code and that
 tree's recipe: ``--baseline REV`` is checked out into a temporary ``git worktree``, the other tree is
-this checkout as it is on disk (uncommitted edits included). The rounds are interleaved and alternate
+this checkout as it is on disk (uncommitted edits included), with ``--current`` overrides of its own
+(``--baseline HEAD --current trainer.precision=bf16-mixed`` compares one commit's fp32 and bf16
+fits). The rounds are interleaved and alternate
 their order (``harness.interleaved``), so both variants see the same machine load.
 
 Per fit it records the wall and process-CPU time of the training steps after ``--warmup`` (validation
@@ -119,13 +121,15 @@ def git(*argv: str) -> str:
     ).stdout.strip()
 
 
-def fit(tree: Path, args: argparse.Namespace, out: Path) -> dict[str, Any]:
-    """:func:`worker` run in a subprocess on ``tree``'s ``src/`` and ``conf/``; its result."""
+def fit(tree: Path, args: argparse.Namespace, out: Path, extra: list[str]) -> dict[str, Any]:
+    """:func:`worker` run in a subprocess on ``tree``'s ``src/`` and ``conf/``, with the overrides and
+    ``extra`` (this variant's own); its result."""
     env = {**os.environ, "PYTHONPATH": str(tree / "src"), "MTLFD_CONFIG_DIR": str(tree / "conf"),
            "OMP_NUM_THREADS": str(args.threads)}  # fmt: skip
     argv = [sys.executable, __file__, "--worker", str(out), "--data", str(Path(args.data).resolve()),
             "--recipe", args.recipe, "--steps", str(args.steps), "--warmup", str(args.warmup),
-            "--losses", str(args.losses), "--threads", str(args.threads), *args.overrides]  # fmt: skip
+            "--losses", str(args.losses), "--threads", str(args.threads),
+            *args.overrides, *extra]  # fmt: skip
     done = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=tree)
     if done.returncode != 0:
         raise RuntimeError(f"the fit on {tree} failed:\n{done.stderr[-3000:]}")
@@ -162,8 +166,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         git("worktree", "add", "--detach", str(base), args.baseline)
         try:
             trees = {"baseline": base, "current": ROOT}
+            extra = {"baseline": [], "current": list(args.current)}
             timings = harness.interleaved(
-                {name: lambda r, name=name: fit(trees[name], args, Path(tmp) / f"{name}_{r}.json")
+                {name: lambda r, name=name: fit(trees[name], args, Path(tmp) / f"{name}_{r}.json",
+                                                extra[name])
                  for name in VARIANTS},
                 repeats=args.rounds,
                 alternate=True,
@@ -175,10 +181,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
     first = timings["current"].outputs[0]
     meta = harness.machine(
-        threads=args.threads, recipe=args.recipe, overrides=args.overrides, data=str(args.data),
+        threads=args.threads, recipe=args.recipe, overrides=args.overrides, current_overrides=args.current,
+        data=str(args.data),
         steps=args.steps, warmup=args.warmup, rounds=args.rounds, batch=first["batch"], torch=first["torch"],
         baseline=git("rev-parse", "--short", args.baseline),
-        current=git("rev-parse", "--short", "HEAD") + ("+uncommitted" if dirty else ""),
+        current=git("rev-parse", "--short", "HEAD") + ("+uncommitted" if dirty else "")
+        + "".join(f" {o}" for o in args.current),
     )  # fmt: skip
     return {
         "meta": meta,
@@ -233,6 +241,11 @@ def main() -> None:
     parser.add_argument("--losses", type=int, default=10, help="training losses compared")
     parser.add_argument("--name", default="recipe_step", help="results file stem (default: %(default)s)")
     parser.add_argument("--worker", type=Path, help=argparse.SUPPRESS)  # one fit, its JSON written there
+    parser.add_argument(
+        "--current", action="append", default=[], metavar="OVERRIDE",
+        help="a Hydra override for the current variant only (repeat for more), "
+        "e.g. trainer.precision=bf16-mixed",
+    )  # fmt: skip
     parser.add_argument("overrides", nargs="*", help="Hydra overrides on top of the recipe (both variants)")
     args = parser.parse_args()
     if args.steps <= args.warmup or args.warmup < 1 or args.losses > args.steps or args.rounds < 1:

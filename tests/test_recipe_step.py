@@ -20,13 +20,15 @@ def real_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.mark.slow  # two short Lightning fits of the recipe in subprocesses and a git worktree (~40 s)
+@pytest.mark.parametrize("current", [[], ["--current", "trainer.precision=bf16-mixed"]], ids=["same", "bf16"])
 def test_recipe_step_head_against_head_times_both_and_matches_losses(
-    real_dataset: Path, tmp_path: Path
+    real_dataset: Path, tmp_path: Path, current: list[str]
 ) -> None:
+    """HEAD against the working tree; with ``--current`` overrides only the current variant changes."""
     done = subprocess.run(
         [sys.executable, "benchmarks/recipe_step.py", "--data", str(real_dataset), "--out", str(tmp_path),
          "--baseline", "HEAD", "--steps", "4", "--warmup", "2", "--rounds", "1", "--losses", "3",
-         "model.feature_dim=32"],
+         *current, "model.feature_dim=32"],
         capture_output=True, text=True, cwd=REPO_ROOT, timeout=600,
         env={**os.environ, "OMP_NUM_THREADS": "1"},
     )  # fmt: skip
@@ -41,8 +43,11 @@ def test_recipe_step_head_against_head_times_both_and_matches_losses(
     assert result["variants"]["current"]["mtlfd"] == str(REPO_ROOT / "src" / "mtlfd")
     assert result["variants"]["baseline"]["mtlfd"] != result["variants"]["current"]["mtlfd"]
     assert result["speedup"] > 0 and result["meta"]["steps"] == 4
-    # HEAD's code against the working tree's: only uncommitted edits could move the losses
-    assert result["losses_max_abs_diff"] < 1e-5
+    # HEAD's code against the working tree's: only uncommitted edits, or bf16, move the losses
+    if current:
+        assert result["losses_max_abs_diff"] > 1e-6 and result["meta"]["current"].endswith(current[1])
+    else:
+        assert result["losses_max_abs_diff"] < 1e-5
     assert "| baseline `" in (tmp_path / "recipe_step.md").read_text()
     worktrees = subprocess.run(
         ["git", "-C", str(REPO_ROOT), "worktree", "list"], capture_output=True, text=True
