@@ -31,6 +31,11 @@ SECTIONS = (
         "recipe_step.py",
     ),
     ("recipe_step_1thread", "The same, 1 thread, with other jobs on the machine", "recipe_step.py"),
+    (
+        "recipe_step_bf16_1thread",
+        "The recipe's step in bf16 autocast beside fp32, one commit (1 thread, a loaded machine)",
+        "recipe_step.py",
+    ),
     ("policy_latency_cpu", "Policy step latency vs bare model forward", "policy_latency.py"),
     ("export_runtime_cpu", "Exported policies: onnxruntime vs torch eager", "export_runtime.py"),
     ("gpu_train", "GPU training throughput, policy latency and memory", "gpu_train.py"),
