@@ -123,6 +123,7 @@ def test_history_mismatch_is_one_sentence(checkpoint: Path, tmp_path: Path) -> N
 def test_a_checkpoint_of_the_paper_s_13_columns_is_refused_in_one_sentence(
     checkpoint: Path, tmp_path: Path
 ) -> None:
+    from mtlfd.data.schema import SCHEMA_VERSION
     from mtlfd.names import AFFORDANCES, PAPER_AFFORDANCES
 
     ckpt = torch.load(checkpoint, weights_only=True)
@@ -133,5 +134,7 @@ def test_a_checkpoint_of_the_paper_s_13_columns_is_refused_in_one_sentence(
         Policy.from_checkpoint(tmp_path / "v2.ckpt")
     ckpt["hyper_parameters"]["data_spec"]["schema_version"] = 2
     torch.save(ckpt, tmp_path / "v2.ckpt")
-    with pytest.raises(CheckpointError, match=r"trained on dataset schema v2, not the v3 of this mtlfd's"):
+    with pytest.raises(
+        CheckpointError, match=rf"trained on dataset schema v2, not the v{SCHEMA_VERSION} of this mtlfd's"
+    ):
         Policy.from_checkpoint(tmp_path / "v2.ckpt")

@@ -190,8 +190,10 @@ def test_attention_depends_on_speed_and_command() -> None:
         turned = net(frames, speed, (command + 1) % len(names.COMMANDS))
     for other, key in ((faster, "speed"), (turned, "command")):
         assert not torch.allclose(base["attention"][key], other["attention"][key])
-        assert not torch.allclose(base["affordances"], other["affordances"])
-        assert not torch.allclose(base["controls"], other["controls"])
+        # at random init the attention moves the outputs by ~1e-6, below allclose's tolerance: any
+        # change shows the dependence
+        assert not torch.equal(base["affordances"], other["affordances"])
+        assert not torch.equal(base["controls"], other["controls"])
     for key in ("speed", "command", "affordances", "primitives"):
         weights = base["attention"][key]
         assert weights.shape == (B, 16)

@@ -27,22 +27,24 @@ def _busy(seconds: float) -> None:
 
 def test_phase_times_subtract_nested_phases_and_keep_validation_whole() -> None:
     p = profile_step.PREFIX
+    # phases of 40-60 ms, 20 ms apart from what a wrong subtraction would give, so that a loaded
+    # machine's delays at the phase edges (up to ~6 ms seen) do not decide the test
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         with record_function(p + "optimizer"):
-            _busy(0.02)
+            _busy(0.04)
             with record_function(p + "forward"):
-                _busy(0.03)
+                _busy(0.06)
         with record_function(p + "validation"):
             with record_function(p + "forward"):  # part of the validation loop's own time
-                _busy(0.01)
+                _busy(0.02)
             with record_function(p + "callback ModelCheckpoint"):  # a checkpoint written at validation
-                _busy(0.01)
+                _busy(0.02)
     times = profile_step.phase_times(prof.events())
     assert set(times) == {"optimizer", "forward", "validation", "callback ModelCheckpoint (at validation)"}
-    assert times["forward"]["calls"] == 1 and times["forward"]["ms"] == pytest.approx(30, abs=5)
-    assert times["optimizer"]["ms"] == pytest.approx(20, abs=5)
-    assert times["validation"]["ms"] == pytest.approx(10, abs=5)
-    assert times["callback ModelCheckpoint (at validation)"]["ms"] == pytest.approx(10, abs=5)
+    assert times["forward"]["calls"] == 1 and times["forward"]["ms"] == pytest.approx(60, abs=9)
+    assert times["optimizer"]["ms"] == pytest.approx(40, abs=9)
+    assert times["validation"]["ms"] == pytest.approx(20, abs=9)
+    assert times["callback ModelCheckpoint (at validation)"]["ms"] == pytest.approx(20, abs=9)
 
 
 @pytest.fixture(scope="session")
