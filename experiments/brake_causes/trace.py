@@ -20,7 +20,7 @@ records, on every frame, what its longitudinal control acted on:
 Per group of frames (by the expert's brake and the ego speed, the probe's groups) it reports each
 cause's share, and for ``vehicle`` whether the ``lead_distance`` label names the same car (its centre
 distance within 3 m of the expert's bumper gap plus the two half lengths). Then it fits the probe of
-``experiments/traffic_cell/control_fit.py`` (an MLP on the 22 ground-truth labels, speed and
+``experiments/traffic_cell/control_fit.py`` (an MLP on the ground-truth labels, speed and
 command) on the even episodes and reports, per cause, the share of the odd episodes' braking frames
 it brakes on (> 0.5) and its mean brake there: which causes the labels fail to explain.
 

@@ -8,7 +8,7 @@ head reading predictions of them could brake there either. This trains the same 
 scores it on held-out episodes:
 
 * ``paper``: the 13 columns of the paper's Table 1;
-* ``stop_go``: all 22 (``names.AFFORDANCES``), the default ``model.labels``;
+* ``stop_go``: all of them (``names.AFFORDANCES``), the default ``model.labels``;
 * ``paper + <group>``: the 13 and one group of the stop-and-go labels, to see which group explains
   the braking that the 13 miss.
 
