@@ -359,6 +359,19 @@ CASES: tuple[Case, ...] = (
         ("mtlfd-evaluate", "suite=tiny", "intervention=gt"),
         "intervention=gt feeds a network's control path: set checkpoint=PATH",
     ),
+    Case(
+        "train_split_views",
+        "the focus view's encoder on a single-view camera (before generation)",
+        (
+            "mtlfd-train",
+            "sim=tiny",
+            "data=tiny",
+            "data.path={work}/not_yet",
+            "encoder=split_views",
+            "hydra.run.dir={work}/runs/train_split_views",
+        ),
+        "encoder=split_views encodes the two views of a focus camera",
+    ),
 )
 
 

@@ -16,7 +16,9 @@ def test_the_table_tries_at_least_30_inputs_of_every_console_script() -> None:
     assert {case.argv[0] for case in CASES.values()} == set(bad_inputs.MODULES)
 
 
-@pytest.mark.parametrize("case_id", ["train_batch_size", "generate_annotator", "dataset_merge_typo"])
+@pytest.mark.parametrize(
+    "case_id", ["train_batch_size", "train_split_views", "generate_annotator", "dataset_merge_typo"]
+)
 def test_bad_input_is_one_sentence_with_exit_code_2(case_id: str, tmp_path: Path) -> None:
     row = bad_inputs.try_case(CASES[case_id], tmp_path)
     assert row["ok"], row

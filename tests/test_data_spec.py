@@ -56,6 +56,9 @@ def test_the_one_check_names_the_first_mismatch_in_one_sentence() -> None:
         mismatch(height=180, width=320)
         == "ckpt was trained on 64x36 frames, not the 320x180 of the env camera"
     )
+    assert mismatch(camera={"type": "focus_camera"}) == (
+        "ckpt was trained with a front_camera camera, not the focus_camera of the env camera"
+    )
     assert mismatch(history=3) == "ckpt was trained on windows of 6 frames, not the 3 of the env camera"
     assert mismatch(camera={"fov_deg": 70}) == (
         "ckpt was trained with a 100.0 deg camera, not the 70.0 deg of the env camera"

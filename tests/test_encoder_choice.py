@@ -40,14 +40,33 @@ def test_rows_stop_at_the_budget_and_a_rerun_trains_only_the_missing_ones(
             assert math.isfinite(row[key]), (key, row)
     trained = []
     train_row = encoder_choice.train_row
-    monkeypatch.setattr(encoder_choice, "train_row", lambda args, encoder, size, frames: trained.append(
-        (encoder, size)) or train_row(args, encoder, size, frames))  # fmt: skip
+    monkeypatch.setattr(encoder_choice, "train_row", lambda args, encoder, size, *rest: trained.append(
+        (encoder, size)) or train_row(args, encoder, size, *rest))  # fmt: skip
     encoder_choice.main([*common, "--encoders", "small_cnn", "--sizes", "18x32", "36x64"])
     assert trained == [("small_cnn", (36, 64))]  # the finished rows were kept, not trained again
     second = json.loads((out / "encoder_choice.json").read_text())
     assert second["rows"][:2] == first["rows"] and second["rows"][2]["size"] == "36x64"
     table = (out / "encoder_choice.md").read_text()
-    assert "| small_cnn_s4 | 18x32 |" in table and "| small_cnn | 36x64 |" in table
+    assert "| small_cnn_s4 | 18x32 | single |" in table and "| small_cnn | 36x64 | single |" in table
+
+
+def test_on_a_focus_camera_dataset_only_split_views_sees_the_focus_view(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    data = make_synthetic_store(tmp_path / "demos", [80, 80], height=36, width=64)
+    card = json.loads((data / "card.json").read_text())
+    card["sim"]["sensors"] = {"rgb": {"type": "focus_camera", "width": 64, "height": 36}}
+    (data / "card.json").write_text(json.dumps(card))
+    seen = []
+    at = encoder_choice.FrameSizes.at
+    monkeypatch.setattr(encoder_choice.FrameSizes, "at", lambda self, *a, **k: seen.append(
+        at(self, *a, **k)[0].frames.shape[1:3]) or self.windows)  # fmt: skip
+    out = tmp_path / "results"
+    encoder_choice.main(["--data", str(data), "--out", str(out), *ARGS, "sim.sensors.rgb.type=focus_camera",
+                         "--encoders", "small_cnn", "split_views", "--sizes", "36x64"])  # fmt: skip
+    rows = json.loads((out / "encoder_choice.json").read_text())["rows"]
+    assert [(r["encoder"], r["view"]) for r in rows] == [("small_cnn", "wide"), ("split_views", "wide+focus")]
+    assert seen == [(36, 32), (36, 64)]  # the wide view is the left half; split_views gets both
 
 
 def test_other_settings_and_oversized_frames_are_refused(

@@ -28,7 +28,7 @@ from mtlfd.training.module import MTLfDModule
 load_builtins("models")
 torch.set_num_threads(1)
 
-NEW = (*FAMILIES, "small_cnn_s4")
+NEW = (*FAMILIES, "small_cnn_s4", "split_views")
 H, W, T = 36, 64, 6  # the test camera and the paper's history
 
 
@@ -129,3 +129,19 @@ def test_replace_stem_widens_only_the_first_convolution() -> None:
     assert stem.bias is not None and net[1].in_channels == 8
     with pytest.raises(ValueError, match=r"has no nn\.Conv2d stem"):
         replace_stem(torch.nn.Sequential(torch.nn.ReLU()), 18)
+
+
+def test_split_views_encodes_each_view_with_one_encoder_and_keeps_them_apart() -> None:
+    torch.manual_seed(0)
+    net = ENCODERS.build({"type": "split_views", "encoder": {"type": "small_cnn"}}, in_channels=3 * T).eval()
+    x = torch.rand(2, 3 * T, H, 2 * W)
+    with torch.no_grad():
+        features = net(x)
+        wide, focus = net.encoder(x[..., :W]), net.encoder(x[..., W:])
+    assert net.out_dim == 2 * net.encoder.out_dim == features.shape[1]
+    torch.testing.assert_close(features, torch.cat([wide, focus], dim=1))  # not their average
+    swapped = torch.cat([x[..., W:], x[..., :W]], dim=3)
+    with torch.no_grad():
+        assert not torch.allclose(net(swapped), features)  # which view a feature came from is kept
+    with pytest.raises(ValueError, match=r"^split_views cannot cut 63-px wide frames into 2 equal views"):
+        net(torch.rand(1, 3 * T, H, 63))

@@ -207,7 +207,7 @@ def test_bad_camera_config_raises_at_build_time(cfg, message):
 
 
 def test_unknown_sensor_lists_the_valid_names():
-    with pytest.raises(RegistryError, match="bev, front_camera"):
+    with pytest.raises(RegistryError, match="bev, focus_camera, front_camera"):
         SENSORS.build({"type": "lidar"})
 
 
@@ -352,3 +352,35 @@ def test_ground_and_objects_share_one_projection(raster, camera):
     car_rows = np.flatnonzero(np.any(frame != empty, axis=(1, 2)))
     assert abs(car_rows.max() - v_rear) <= 1.5
     assert np.isnan(camera.project(snap, np.array([(40.0, 2.0, 0.0)]))).all()  # behind the camera
+
+
+# ------------------------------------------------------------------------------------- focus camera
+def _car_width_px(frame: np.ndarray) -> int:
+    return len(np.flatnonzero(mask_of(frame, RED_CAR).any(axis=0)))
+
+
+def test_focus_view_is_the_native_centre_crop_and_magnifies_the_lead(raster):
+    focus = SENSORS.build({"type": "focus_camera", "width": 256, "height": 72})  # 51 deg focus view
+    native = SENSORS.build({"type": "front_camera", "width": 320, "height": 180})  # the paper's camera
+    ego = (50.0, 2.0)
+    snap = snapshot(ego, vehicles=agents([ahead_of(ego, 0.0, 20, 0)]))
+    frame = focus.render(raster, snap)
+    assert frame.shape == focus.shape == (72, 256, 3)
+    wide, zoom = frame[:, :128], frame[:, 128:]
+    np.testing.assert_array_equal(wide, focus.wide.render(raster, snap))  # the left half is the wide view
+    native_frame = native.render(raster, snap)
+    lead = {"wide": _car_width_px(wide), "focus": _car_width_px(zoom), "native": _car_width_px(native_frame)}
+    assert abs(lead["focus"] - lead["native"]) <= 1, lead  # the native 320-px camera's centre crop (16 px)
+    assert lead["focus"] >= 1.8 * lead["wide"] > 0, lead  # 8 px in the 128-px, 100-degree view
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"width": 255}, "width must be even"),
+        ({"focus_fov_deg": 100.0}, r"focus_fov_deg must be in \(0, fov_deg=100"),
+    ],
+)
+def test_focus_camera_rejects_bad_settings(settings, message):
+    with pytest.raises(ValueError, match=message):
+        SENSORS.build({"type": "focus_camera", **settings})

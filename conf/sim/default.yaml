@@ -75,6 +75,8 @@ sensors:
     fov_deg: 100.0  # horizontal field of view, degrees, in (0, 180)
     # mount_height 1.3 m, mount_forward 0.5 m, pitch_deg 8 (horizon ~40 % from the top),
     # max_range 60 m (farther objects are not drawn; the ground fades into haze)
+    # type: focus_camera (with width: 256) puts a 51-deg focus view beside a 128-px wide view
+    # (docs/training.md, "The focus view"; train it with encoder=split_views)
   bev:  # heading-aligned bird's-eye view: ego heading up, ego drawn in cyan; < 1 ms/frame
     type: bev
     size: 128     # px, square

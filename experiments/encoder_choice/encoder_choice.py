@@ -23,6 +23,11 @@ held-out tail, and no resize is paid inside the budget or the samples/s. A camer
 smaller size directly would sample the scene slightly differently; this study compares encoders and
 sizes on equal data rather than renderers. A size larger than the dataset's frames is refused.
 
+The focus view (issue 23): on a dataset of ``sim.sensors.rgb.type=focus_camera`` (the wide view
+and the focus view side by side), ``split_views`` reads both views and every other encoder reads the
+wide (left) view alone, cut from the same frames: the same episodes, labels and held-out tail with and
+without the focus view. The row's ``view`` says which (``single`` on a one-view dataset).
+
 Make a dataset at the largest size first (the recipe's own demonstrations at a larger camera), e.g.::
 
     .venv/bin/mtlfd-generate sim.sensors.rgb.width=192 sim.sensors.rgb.height=108 \\
@@ -158,25 +163,42 @@ def resize_frames(frames: np.ndarray, size: Size) -> np.ndarray:
 class FrameSizes:
     """The dataset's training and validation windows, decoded once, at the frame size of each row.
 
-    The first row's DataModule decodes the frames (``setup``); a size's resized frames are kept while
-    its rows train (rows come size by size), so each size is resized once.
+    The first row's DataModule decodes the frames (``setup``); a size's resized frames (and their wide
+    view, on a focus-camera dataset) are kept while its rows train (rows come size by size), so each
+    size is resized once.
     """
 
     def __init__(self) -> None:
         self.base: tuple[WindowDataset, WindowDataset] | None = None
-        self.size: Size | None = None
+        self.key: tuple[Size, bool] | None = None
         self.windows: tuple[WindowDataset, WindowDataset] | None = None
 
-    def at(self, dm: DemoDataModule, size: Size) -> tuple[WindowDataset, WindowDataset]:
-        """The (training, validation) windows at ``size``; ``dm`` decodes them if nothing has yet."""
+    def at(self, dm: DemoDataModule, size: Size, wide_only: bool) -> tuple[WindowDataset, WindowDataset]:
+        """The (training, validation) windows at ``size``, their left half alone if ``wide_only``;
+        ``dm`` decodes them if nothing has yet."""
         if self.base is None:
             dm.setup("fit")
             self.base = dm.train_set, dm.val_set
-        if self.size != size:
+        if self.key != (size, wide_only):
             frames = resize_frames(self.base[0].frames, size)  # both sets share one frame array
+            if wide_only:
+                frames = np.ascontiguousarray(frames[:, :, : size[1] // 2])
             train, val = (WindowDataset(frames, d.labels, d.ends, d.history, d.ids) for d in self.base)
-            self.size, self.windows = size, (train, val)
+            self.key, self.windows = (size, wide_only), (train, val)
         return self.windows
+
+
+def view_of(encoder: str, focus: bool) -> str:
+    """What an encoder sees of a frame: ``single`` (a one-view camera), ``wide`` (a focus camera's left
+    half, for an encoder that does not split views) or ``wide+focus`` (``split_views``)."""
+    if not focus:
+        return "single"
+    return "wide+focus" if encoder == "split_views" else "wide"
+
+
+def camera_type(card: dict[str, Any]) -> str:
+    """The ``sim.sensors.rgb.type`` a dataset was recorded with (``front_camera`` when not recorded)."""
+    return str((((card.get("sim") or {}).get("sensors") or {}).get("rgb") or {}).get("type", "front_camera"))
 
 
 def settings_of(args: argparse.Namespace) -> dict[str, Any]:
@@ -213,8 +235,11 @@ def finite_or_none(value: Any) -> float | None:
     return number if math.isfinite(number) else None
 
 
-def train_row(args: argparse.Namespace, encoder: str, size: Size, frames: FrameSizes) -> dict[str, Any]:
-    """One (encoder, size) row: a fit of the recipe's network within the CPU budget, then validation."""
+def train_row(
+    args: argparse.Namespace, encoder: str, size: Size, frames: FrameSizes, view: str = "single"
+) -> dict[str, Any]:
+    """One (encoder, size) row: a fit of the recipe's network within the CPU budget, then validation;
+    ``view="wide"`` trains on the left half of each frame (a focus camera's wide view)."""
     with tempfile.TemporaryDirectory(prefix="encoder_choice_") as tmp:
         # steps=-1: no step limit, the budget ends the fit
         compose_args = SimpleNamespace(recipe=args.recipe, overrides=[f"encoder={encoder}", *args.overrides],
@@ -226,7 +251,8 @@ def train_row(args: argparse.Namespace, encoder: str, size: Size, frames: FrameS
         fit_cfg = {**trainer_cfg, "limit_val_batches": 0}
         pl.seed_everything(int(plain.get("seed", 0)), workers=True)
         dm = build_datamodule(plain["data"], {})
-        dm.train_set, dm.val_set = frames.at(dm, size)  # DemoDataModule.setup keeps the sets it has
+        # DemoDataModule.setup keeps the sets it has
+        dm.train_set, dm.val_set = frames.at(dm, size, wide_only=view == "wide")
         module = MTLfDModule(plain["model"], plain["aux"], plain.get("optimizer"), plain.get("scheduler"))
         budget = CpuBudget(60.0 * args.cpu_minutes)
         trainer: pl.Trainer = hydra.utils.instantiate(fit_cfg, callbacks=[budget], logger=False)
@@ -238,6 +264,7 @@ def train_row(args: argparse.Namespace, encoder: str, size: Size, frames: FrameS
     return {
         "encoder": encoder,
         "size": size_label(size),
+        "view": view,
         "params": params["total"],
         "encoder_params": params["encoder"],
         "batch": dm.batch_size,
@@ -272,12 +299,13 @@ def render(payload: dict[str, Any]) -> list[str]:
         "",
     ]
     lines += harness.table(
-        ("encoder", "size", "params", "samples/s", "steps", "CPU-min", "lead-distance MAE (m)",
+        ("encoder", "size", "view", "params", "samples/s", "steps", "CPU-min", "lead-distance MAE (m)",
          "lead-speed MAE (m/s)", "control MSE"),
-        [(r["encoder"], r["size"], f"{r['params']:,}", f"{r['samples_per_s']:.1f}", r["steps"],
+        [(r["encoder"], r["size"], r.get("view", "single"), f"{r['params']:,}", f"{r['samples_per_s']:.1f}",
+          r["steps"],
           f"{r['cpu_s'] / 60:.2f}", number(r["lead_distance_mae_m"], 2), number(r["lead_speed_mae_ms"], 2),
           number(r["control_mse"], 4)) for r in payload["rows"]],
-        ("---", "---", "---:", "---:", "---:", "---:", "---:", "---:", "---:"),
+        ("---", "---", "---", "---:", "---:", "---:", "---:", "---:", "---:", "---:"),
     )  # fmt: skip
     return lines
 
@@ -292,11 +320,11 @@ def run(args: argparse.Namespace, rows: list[dict[str, Any]]) -> dict[str, Any]:
     )  # fmt: skip
     payload = {"settings": settings, "meta": meta, "rows": rows}
     done = {(row["encoder"], row["size"]) for row in rows}
-    frames = FrameSizes()
+    frames, focus = FrameSizes(), camera_type(store.card) == "focus_camera"
     for size in args.sizes:
         for encoder in args.encoders:
             if (encoder, size_label(size)) not in done:
-                rows.append(train_row(args, encoder, size, frames))
+                rows.append(train_row(args, encoder, size, frames, view_of(encoder, focus)))
                 harness.write(args.out, STEM, payload, render(payload))
     return payload
 

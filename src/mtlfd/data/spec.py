@@ -119,8 +119,8 @@ class DataSpec:
     def mismatch(self, given: DataSpec, name: str, source: str) -> str | None:
         """The first way ``given`` differs from this (training) spec, as one sentence; ``None`` if none.
 
-        Only fields both specs know are compared: frame size, history, field of view, schema
-        version, affordance columns.
+        Only fields both specs know are compared: frame size, camera type, history, field of view,
+        schema version, affordance columns.
 
         Args:
             given: what the policy is about to be fed.
@@ -138,6 +138,9 @@ class DataSpec:
                 f"{trained} on {self.width}x{self.height} frames, not the {given.width}x{given.height} of "
                 + source
             )
+        kind, given_kind = self.camera.get("type"), given.camera.get("type")
+        if differ(kind, given_kind):
+            return f"{trained} with a {kind} camera, not the {given_kind} of {source}"
         if differ(self.history, given.history):
             return f"{trained} on windows of {self.history} frames, not the {given.history} of {source}"
         if differ(self.fov_deg, given.fov_deg):

@@ -88,12 +88,27 @@ def validate_config(cfg: Mapping[str, Any] | DictConfig, with_data: bool = True)
             f"model.history={plain['model']['history']} does not match data.history={data_history}; "
             "leave model.history as ${data.history}"
         )
+    _check_views(plain["model"]["encoder"], (plain.get("sim") or {}).get("sensors") or {})
     if with_data:
         _check_dataset(plain["data"])
     resolve_checkpoint(plain.get("ckpt_path"), Path(plain["paths"]["output_dir"]))
     if plain.get("init_weights") and not Path(plain["init_weights"]).is_file():
         raise FileNotFoundError(f"init_weights {plain['init_weights']} does not exist; pass a .ckpt file")
     return plain
+
+
+def _check_views(encoder: Mapping[str, Any], sensors: Mapping[str, Any]) -> None:
+    """Refuses ``encoder=split_views`` on a camera whose frames are one view (it would cut them in half).
+
+    Raises:
+        ValueError: ``split_views`` with a ``sim.sensors.rgb`` that is not a ``focus_camera``.
+    """
+    camera = (sensors.get("rgb") or {}).get("type", "front_camera")
+    if encoder.get("type") == "split_views" and camera != "focus_camera":
+        raise ValueError(
+            f"encoder=split_views encodes the two views of a focus camera, but sim.sensors.rgb.type is "
+            f"{camera}; add sim.sensors.rgb.type=focus_camera (docs/training.md, 'The focus view')"
+        )
 
 
 def load_initial_weights(module: pl.LightningModule, path: str | Path) -> None:

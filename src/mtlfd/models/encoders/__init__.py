@@ -16,6 +16,6 @@ A wrong ``in_channels`` (not 3 per frame) is rejected in one sentence by :mod:`.
 widens a torchvision network's first convolution to the stacked frames.
 """
 
-from mtlfd.models.encoders import mobile, resnet, small_cnn, stem
+from mtlfd.models.encoders import mobile, resnet, small_cnn, stem, views
 
-__all__ = ["mobile", "resnet", "small_cnn", "stem"]
+__all__ = ["mobile", "resnet", "small_cnn", "stem", "views"]

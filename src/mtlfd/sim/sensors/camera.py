@@ -462,6 +462,65 @@ class FrontCamera:
 _FACES = np.array([[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7], [4, 5, 6, 7]])
 
 
+@SENSORS.register("focus_camera")
+class FocusCamera:
+    """The front camera with a focus view beside it: one frame, the wide view left, the focus view right.
+
+    InterFuser's "focus view" (Shao et al., 2022) as one observation: the right half is a narrow-FOV
+    camera at the same mount and pitch, so a lead car 20 m ahead spans ~12 px there against ~5 px in
+    the 128-px, 100-degree wide view. The default ``focus_fov_deg`` (51 degrees at 128 px per view) is
+    exactly the native-resolution centre crop of the paper's 320-px, 100-degree camera:
+    ``2 atan(tan(fov / 2) * view_width / 320)``. Encoders take the views apart again
+    (``encoder=split_views``); every other part of the pipeline sees one ``height x width`` frame.
+
+    Args:
+        width: the frame's width in pixels, two views of ``width / 2`` each (even).
+        height: image height in pixels.
+        fov_deg: the wide (left) view's horizontal field of view (degrees), in (0, 180).
+        focus_fov_deg: the focus (right) view's horizontal field of view (degrees), in (0, fov_deg).
+        mount_height, mount_forward, pitch_deg, max_range: both views', as in :class:`FrontCamera`.
+
+    Raises:
+        ValueError: an odd width, or a focus view not narrower than the wide one.
+    """
+
+    def __init__(
+        self,
+        width: int = 256,
+        height: int = 72,
+        fov_deg: float = 100.0,
+        focus_fov_deg: float = 51.0,
+        mount_height: float = 1.3,
+        mount_forward: float = 0.5,
+        pitch_deg: float = 8.0,
+        max_range: float = 60.0,
+    ) -> None:
+        if int(width) % 2:
+            raise ValueError(f"focus camera width must be even (two views side by side), got {width}")
+        if not 0 < focus_fov_deg < fov_deg:
+            raise ValueError(
+                f"focus camera focus_fov_deg must be in (0, fov_deg={fov_deg}) degrees, got {focus_fov_deg}"
+            )
+        mount = {"mount_height": mount_height, "mount_forward": mount_forward, "pitch_deg": pitch_deg}
+        self.wide = FrontCamera(int(width) // 2, height, fov_deg, max_range=max_range, **mount)
+        self.focus = FrontCamera(int(width) // 2, height, focus_fov_deg, max_range=max_range, **mount)
+        self.width, self.height = int(width), int(height)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(H, W, 3) of the frames, both views together."""
+        return (self.height, self.width, 3)
+
+    def render(self, raster: MapRaster, snapshot: WorldSnapshot) -> np.ndarray:
+        """Draws both views of the ego in ``snapshot``: (H, W, 3) uint8 RGB, the focus view on the right."""
+        views = (self.wide.render(raster, snapshot), self.focus.render(raster, snapshot))
+        return np.concatenate(views, axis=1)
+
+    def project(self, snapshot: WorldSnapshot, points: np.ndarray) -> np.ndarray:
+        """Image positions (N, 2) of world points (N, 3) in the wide (left) view, as the front camera's."""
+        return self.wide.project(snapshot, points)
+
+
 def _side_normals(heading: np.ndarray) -> np.ndarray:
     """(N, 4, 2) outward normals of the faces FL-FR (front), FR-RR (right), RR-RL (rear), RL-FL (left)."""
     forward, right = axes(heading)
