@@ -53,13 +53,17 @@ def test_defaults_are_the_paper_model(hydra_ctx) -> None:
     }
 
 
+#: Options that only validate beside another setting: the focus camera's encoder needs its camera.
+NEEDS: dict[str, tuple[str, ...]] = {"encoder=split_views": ("sim.sensors.rgb.type=focus_camera",)}
+
+
 def test_every_option_of_every_group_composes_and_validates(hydra_ctx) -> None:
     checked = 0
     for group in GROUPS:
         options = _options(hydra_ctx, group)
         assert options, f"config group {group} is empty"
         for option in options:
-            cfg = _compose(f"{group}={option}")
+            cfg = _compose(f"{group}={option}", *NEEDS.get(f"{group}={option}", ()))
             validate_config(cfg, with_data=False)
             checked += 1
     assert checked >= 20

@@ -85,6 +85,28 @@ def lbc_beta(iterations: int, decay: float = 0.95) -> tuple[float, ...]:
     return (1.0, *(1.0 - p for p in policy_share))
 
 
+def check_demo_camera(demos: str | Path, sim: Mapping[str, Any]) -> None:
+    """Refuses demonstrations recorded with another camera than the one the rollouts will render.
+
+    A finished dataset at ``data.path`` is used as it is, so a changed ``sim.sensors.rgb`` (e.g. the
+    focus camera) would otherwise train on the old frames and then drive with the new ones.
+
+    Raises:
+        ValueError: the frame size, camera type or field of view differ, in one sentence.
+    """
+    from mtlfd.data.spec import DataSpec
+    from mtlfd.data.store import DemoStore, read_card
+
+    camera = dict(((sim.get("sensors") or {}).get("rgb")) or {})
+    recorded_camera = dict(((read_card(demos).get("sim") or {}).get("sensors") or {}).get("rgb") or {})
+    height, width = DemoStore(demos).image_shape()
+    recorded = DataSpec(height=int(height), width=int(width), camera=recorded_camera)
+    given = DataSpec.from_camera(camera)
+    problem = recorded.mismatch(given, f"data.path {demos}", "sim.sensors.rgb", made="was recorded")
+    if problem:
+        raise ValueError(f"{problem}; point data.path at a new folder to record demonstrations with it")
+
+
 @dataclass(frozen=True)
 class DaggerConfig:
     """The ``dagger:`` settings, checked before any work.
@@ -298,6 +320,7 @@ class DaggerRun:
         data = OmegaConf.to_container(self.cfg.data, resolve=True)
         sim = OmegaConf.to_container(self.cfg.sim, resolve=True)
         demos = ensure_dataset(data, sim, progress=self.progress) if data.get("generate") else data["path"]
+        check_demo_camera(demos, sim)
         return collect.prepare(self.run, demos, float(data["val_fraction"]))
 
     def plan(self, k: int) -> collect.RolloutPlan:

@@ -116,7 +116,7 @@ class DataSpec:
         camera = dict(cfg.sensors.get("rgb") or {}) if cfg is not None else {}
         return cls(height=int(height), width=int(width), camera=camera)
 
-    def mismatch(self, given: DataSpec, name: str, source: str) -> str | None:
+    def mismatch(self, given: DataSpec, name: str, source: str, made: str = "was trained") -> str | None:
         """The first way ``given`` differs from this (training) spec, as one sentence; ``None`` if none.
 
         Only fields both specs know are compared: frame size, camera type, history, field of view,
@@ -126,12 +126,14 @@ class DataSpec:
             given: what the policy is about to be fed.
             name: the policy, as the sentence names it (a checkpoint path, ``dagger.start=...``).
             source: where ``given`` comes from (``the env camera``, ``sim.sensors.rgb``).
+            made: how ``name`` came from this spec, as the sentence says it (``was recorded`` for a
+                dataset).
         """
 
         def differ(a: Any, b: Any) -> bool:
             return a is not None and b is not None and a != b
 
-        trained = f"{name} was trained"
+        trained = f"{name} {made}"
         size, given_size = (self.width, self.height), (given.width, given.height)
         if None not in (*size, *given_size) and size != given_size:
             return (
