@@ -40,3 +40,10 @@ def test_episodes_are_paired_by_id_and_compared_with_the_recipe_and_the_expert()
     table = levers.markdown([row])
     assert "| focus | 0 | traffic | 4/6 (expert 6) |" in table and "| 0.67 | +0.33 [" in table
     assert table.rstrip().endswith("| 2 | 10.0 |")
+
+
+def test_the_guidance_table_pairs_an_intervention_with_the_policys_own_predictions() -> None:
+    own, fed = _episodes([0, 0, 1, 0]), _episodes([1, 0, 1, 1])
+    cell = levers.compare(fed, own, _episodes([1, 1, 1, 1]))
+    table = levers.guidance_markdown([{"variant": "recipe", "seed": 0, "mode": "gt", "cell": cell}])
+    assert "| recipe | 0 | gt | 3/4 | +0.50 [" in table

@@ -10,7 +10,11 @@ the same training seed, episode by episode:
 * success with its Wilson 95 % interval, and as a multiple of the expert's on the same episodes;
 * the paired success difference (variant − recipe) with a percentile-bootstrap 95 % interval over
   the paired episodes, and the same for route completion;
-* the run's wall time (each run alone on the machine when ``--lanes 1``).
+* the run's wall time (the runs go one after another, each alone on the machine).
+
+``--interventions gt shuffle`` adds the guidance test (the paper's title claim): each variant again on
+``--guidance-set`` with ``intervention=<mode>`` (the control path fed the true labels, or another
+window's predictions), paired by episode with its own predictions (``none``).
 
 Everything resumes: a finished run (``policy.ckpt``) or evaluation (``closed_loop.json``) is kept, a
 killed ``mtlfd-dagger`` run continues where it stopped. ``--report-only`` writes the table from what
@@ -161,12 +165,28 @@ def compare(
     }
 
 
+def interval(values: Sequence[float]) -> str:
+    """``mean [low, high]`` of a paired difference, signed."""
+    return f"{values[0]:+.2f} [{values[1]:+.2f}, {values[2]:+.2f}]"
+
+
+def guidance_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The guidance table: one line per (variant, seed, intervention), against the policy's own."""
+    lines = [
+        "| variant | seed | intervention | success | Δ success vs own | Δ route completion vs own |",
+        "|---|---:|---|---:|---|---|",
+    ]
+    for r in rows:
+        c = r["cell"]
+        lines.append(
+            f"| {r['variant']} | {r['seed']} | {r['mode']} | {c['successes']}/{c['episodes']} | "
+            f"{interval(c['success_diff'])} | {interval(c['completion_diff'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     """The lever table: one line per (variant, seed, evaluation set)."""
-
-    def interval(values: Sequence[float]) -> str:
-        return f"{values[0]:+.2f} [{values[1]:+.2f}, {values[2]:+.2f}]"
-
     lines = [
         "| variant | seed | set | success | 95% CI | x expert | Δ success vs recipe | Δ route completion | "
         "route completion | collisions | wall (min) |",
@@ -194,6 +214,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--out", type=Path, default=ROOT / "outputs" / "traffic_levers", help="runs and evaluations"
     )
     parser.add_argument("--results", type=Path, default=HERE / "results", help="where the table goes")
+    parser.add_argument("--interventions", nargs="*", default=[], help="e.g. gt shuffle (the guidance test)")
+    parser.add_argument("--guidance-set", default="traffic", help="the evaluation set of the interventions")
     parser.add_argument("--report-only", action="store_true", help="tabulate what is finished, run nothing")
     args = parser.parse_args(argv)
     variants = list(dict.fromkeys(["recipe", *args.variants]))  # every variant is paired with the recipe
@@ -205,7 +227,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     unknown_sets = [s for s in args.sets if s not in EVAL_SETS]
     if unknown_sets:
         parser.error(f"unknown evaluation sets {unknown_sets}; valid: {', '.join(EVAL_SETS)}")
-    rows = []
+    rows, guidance = [], []
     for seed in args.seeds:
         runs = {}
         for variant in variants:
@@ -225,10 +247,23 @@ def main(argv: Sequence[str] | None = None) -> None:
                 cell = compare(episodes, scored["recipe"], expert)
                 rows.append({"variant": variant, "seed": seed, "set": eval_set, "wall_s": wall, "cell": cell,
                              "overrides": overrides_of(variant)})  # fmt: skip
+        for variant, run_dir in runs.items() if args.interventions else ():
+            policy = [f"checkpoint={run_dir / 'policy.ckpt'}"]
+            own = evaluate(args.out, f"{variant}/seed{seed}", args.guidance_set, policy)
+            expert = evaluate(args.out, "expert", args.guidance_set, ["policy=expert"])
+            for mode in args.interventions:
+                name = f"{variant}/seed{seed}/{mode}"
+                fed = evaluate(args.out, name, args.guidance_set, [*policy, f"intervention={mode}"])
+                guidance.append({"variant": variant, "seed": seed, "mode": mode, "set": args.guidance_set,
+                                 "cell": compare(fed, own, expert)})  # fmt: skip
     args.results.mkdir(parents=True, exist_ok=True)
-    (args.results / "levers.json").write_text(json.dumps({"eval_sets": EVAL_SETS, "rows": rows}, indent=1))
-    (args.results / "levers.md").write_text(markdown(rows))
-    print(markdown(rows))
+    payload = {"eval_sets": EVAL_SETS, "rows": rows, "guidance": guidance}
+    (args.results / "levers.json").write_text(json.dumps(payload, indent=1))
+    text = markdown(rows) + (
+        f"\nGuidance ({args.guidance_set}):\n\n" + guidance_markdown(guidance) if guidance else ""
+    )
+    (args.results / "levers.md").write_text(text)
+    print(text)
 
 
 if __name__ == "__main__":
