@@ -41,9 +41,11 @@ class SplitViews(nn.Module):
         self.views = int(views)
         self.in_channels = in_channels
         self.out_dim: int = self.views * int(self.encoder.out_dim)
+        if hasattr(self.encoder, "spatial_dim"):
+            self.spatial_dim: int = self.views * int(self.encoder.spatial_dim)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, in_channels, H, views * w) -> (B, views * inner out_dim), view by view from the left.
+    def _split(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, views * w) -> (B * views, C, H, w), the views of each sample in a row.
 
         Raises:
             ValueError: a frame width that does not split into ``views`` equal views.
@@ -55,5 +57,20 @@ class SplitViews(nn.Module):
                 "train it on a focus_camera dataset (sim.sensors.rgb.type=focus_camera)"
             )
         parts = x.unflatten(3, (self.views, width // self.views)).permute(0, 3, 1, 2, 4)
-        features = self.encoder(parts.reshape(batch * self.views, channels, height, width // self.views))
-        return features.reshape(batch, self.views * features.shape[1])
+        return parts.reshape(batch * self.views, channels, height, width // self.views)
+
+    def forward_spatial(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, in_channels, H, views * w) -> (B, spatial_dim, h, w): the views' maps stacked along the
+        channels (view by view), so a grid cell holds what every view sees there and the map's mean is
+        :meth:`forward`. Needs an inner encoder with ``forward_spatial``."""
+        maps = self.encoder.forward_spatial(self._split(x))
+        return maps.reshape(x.shape[0], self.views * maps.shape[1], *maps.shape[2:])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, in_channels, H, views * w) -> (B, views * inner out_dim), view by view from the left.
+
+        Raises:
+            ValueError: a frame width that does not split into ``views`` equal views.
+        """
+        features = self.encoder(self._split(x))
+        return features.reshape(x.shape[0], self.views * features.shape[1])
