@@ -88,6 +88,32 @@ def test_expert_drives_straight_routes_to_the_goal(tmp_path: Path) -> None:
     assert all(r["timeout_s"] == pytest.approx(20.0 + r["route_m"] / (5 / 3.6)) for r in rows)  # NoCrash
 
 
+class _Braking:
+    """A policy that never leaves the start: full brake, every step."""
+
+    def reset(self, env: object) -> None:
+        pass
+
+    def act(self, obs: object) -> np.ndarray:
+        return np.array([0.0, 0.0, 1.0], np.float32)
+
+
+def test_a_stuck_episode_says_what_held_the_ego_and_whether_the_expert_would_go(tmp_path: Path) -> None:
+    from mtlfd.eval.runner import run_episode
+
+    suite = _suite({**SIM, "stuck_s": 2.0})
+    spec = suite.episodes[0]
+    row = run_episode(_Braking(), spec, make_env(spec.sim)).row
+    assert row["end_reason"] == "stuck" and row["duration_s"] < 3.0
+    # mid-block on an empty road nothing the camera shows holds it, and the expert drives on
+    assert row["stuck_cause"] == "unseen" and row["stuck_expert_go"] is True
+    expert = run_suite(_suite(), PolicySpec("expert"), workers=1, progress=False)
+    assert {(r["stuck_cause"], r["stuck_expert_go"]) for r in expert["episodes"]} == {("", None)}
+    _, md = write_results({**expert, "episodes": [*expert["episodes"], row]}, tmp_path)
+    assert "## How the episodes end" in md.read_text()
+    assert "| straight | empty | 3 | 0 | 0 | 1 | 0 | unseen 1 (1) |" in md.read_text()
+
+
 def test_same_suite_checkpoint_and_seed_give_same_scores(small_camera_ckpt: Path) -> None:
     suite = _suite(_camera(max_time_s=10.0))
     spec = PolicySpec("checkpoint", str(small_camera_ckpt))

@@ -9,7 +9,7 @@ import pytest
 
 from mtlfd.names import AFFORDANCES, DISTANCE_CAP_M, STOP_REASONS
 from mtlfd.plugins import load_builtins
-from mtlfd.sim.affordances import affordances, stop_reason
+from mtlfd.sim.affordances import affordances, stand_cause, stop_reason
 from mtlfd.sim.config import SimConfig
 from mtlfd.sim.dynamics import EgoState
 from mtlfd.sim.world import World
@@ -180,6 +180,22 @@ def _signalled_approach() -> tuple[World, int]:
 def _light(values: np.ndarray, mask: np.ndarray) -> dict[str, float] | None:
     names_ = ("light_red", "light_yellow", "light_green", "light_arrow", "stop_line_distance")
     return {n: float(values[IDX[n]]) for n in names_} if mask[IDX["light_red"]] else None
+
+
+def test_standing_at_a_green_stop_line_is_the_stall_and_at_a_red_one_is_not():
+    from mtlfd.sim.state import GREEN, RED
+
+    w, i = _signalled_approach()
+    length = float(w.town.length[int(w.route.lanes[i])])
+    _place_on_route_lane(w, i, length - 5.0)
+    assert stand_cause(w) == "moving"
+    _place_on_route_lane(w, i, length - 5.0, speed=0.0)
+    w.lights[:] = RED
+    assert stand_cause(w) == "red_light"
+    w.lights[:] = GREEN
+    assert stand_cause(w) == "green_light"
+    _place_on_route_lane(w, i, length - 40.0, speed=0.0)  # mid-block, no line near: not the stall
+    assert stand_cause(w) == "unseen"
 
 
 def test_the_signal_for_the_routes_movement_and_its_stop_line():

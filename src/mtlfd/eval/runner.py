@@ -153,10 +153,9 @@ def run_episode(policy: Any, spec: EpisodeSpec, env: Any, video: bool = False) -
             reason = simlink.end_reason(info, terminated)
             break
     metrics.end_reason = reason
-    result.row = episode_row(
-        {**spec.meta(), "route_seed": seed, "route_m": simlink.route_length_m(env), "timeout_s": limit_s},
-        metrics,
-    )
+    stand = simlink.standing_facts(env) if reason == "stuck" else {"stuck_cause": "", "stuck_expert_go": None}
+    meta = {**spec.meta(), "route_seed": seed, "route_m": simlink.route_length_m(env), "timeout_s": limit_s}
+    result.row = {**episode_row(meta, metrics), **stand}
     return result
 
 
@@ -347,11 +346,43 @@ def traffic_table(results: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Episode endings, in the order the endings table shows them.
+END_REASONS: tuple[str, ...] = ("goal", "collision", "offroad", "stuck", "timeout")
+
+
+def endings_table(results: Mapping[str, Any]) -> str:
+    """How the episodes of each (task, traffic) end, with why the ``stuck`` ones stood.
+
+    The last column counts each ``stuck_cause`` (:func:`mtlfd.eval.simlink.standing_facts`) and, in
+    brackets, how many of those the expert would have driven on from; ``unrecorded`` for results written
+    before the causes were recorded.
+    """
+    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for row in results["episodes"]:
+        groups.setdefault((str(row["task"]), str(row["traffic"])), []).append(row)
+    head = ["task", "traffic", *END_REASONS, "stuck: cause (expert would go)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for (task, traffic), rows in sorted(groups.items()):
+        counts = [str(sum(r["end_reason"] == reason for r in rows)) for reason in END_REASONS]
+        stuck = [r for r in rows if r["end_reason"] == "stuck"]
+        causes: dict[str, list[bool]] = {}
+        for r in stuck:
+            causes.setdefault(str(r.get("stuck_cause") or "unrecorded"), []).append(
+                bool(r.get("stuck_expert_go"))
+            )
+        described = ", ".join(
+            f"{cause} {len(go)}" + ("" if cause == "unrecorded" else f" ({sum(go)})")
+            for cause, go in sorted(causes.items())
+        )
+        lines.append("| " + " | ".join([task, traffic, *counts, described or "–"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_results(
     results: Mapping[str, Any], out_dir: str | Path, name: str = "closed_loop"
 ) -> tuple[Path, Path]:
-    """Writes ``<name>.json`` (episodes + aggregate) and ``<name>.md`` (the table, the resolved traffic
-    counts and the benchmark version) into ``out_dir``."""
+    """Writes ``<name>.json`` (episodes + aggregate) and ``<name>.md`` (the table, how the episodes
+    end, the resolved traffic counts and the benchmark version) into ``out_dir``."""
     from mtlfd.eval.suites import results_version
 
     out = Path(out_dir)
@@ -370,7 +401,8 @@ def write_results(
     )
     traffic = traffic_table(results)
     counts = f"\n## Traffic per town\n\n{traffic}" if traffic else ""
-    md.write_text(title + markdown_table(results) + note + counts)
+    endings = f"\n## How the episodes end\n\n{endings_table(results)}"
+    md.write_text(title + markdown_table(results) + note + endings + counts)
     return js, md
 
 

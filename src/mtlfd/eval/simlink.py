@@ -132,6 +132,24 @@ def end_reason(info: Mapping[str, Any], terminated: bool) -> str:
     return str(info.get("done_reason") or ("stuck" if terminated else "timeout"))
 
 
+def standing_facts(env: Any) -> dict[str, Any]:
+    """Why the ego of a ``stuck`` episode stands, and whether the expert would drive on from there.
+
+    ``stuck_cause`` is :func:`mtlfd.sim.affordances.stand_cause` (``green_light`` is the stall no
+    expert makes); ``stuck_expert_go`` is True when a fresh expert put in the ego's place applies
+    more throttle than brake: the stand is the policy's own, not a hold the expert would keep too.
+    """
+    from mtlfd.names import BRAKE, THROTTLE
+    from mtlfd.registries import EXPERTS
+    from mtlfd.sim.affordances import stand_cause
+
+    world = env.unwrapped.world
+    expert = EXPERTS.build(dict(env.unwrapped.cfg.expert))
+    expert.reset()
+    controls = np.asarray(expert(world))
+    return {"stuck_cause": stand_cause(world), "stuck_expert_go": bool(controls[THROTTLE] > controls[BRAKE])}
+
+
 class Overlay:
     """Renders one interpretability frame per step; beside a learned policy, a shadow expert's controls.
 

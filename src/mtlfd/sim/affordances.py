@@ -359,6 +359,23 @@ def stop_reason(world: World) -> int:
     return STOP_REASONS.index("unseen")
 
 
+def stand_cause(world: World) -> str:
+    """Why the ego stands, as the benchmark reports a ``stuck`` ending: :func:`stop_reason`'s name, or
+    ``green_light``.
+
+    ``green_light``: the ego stands within ``AT_LINE_M`` of a signalled stop line where the movement
+    its route takes is green (by the ball or by its arrow), and no vehicle, pedestrian or junction
+    traffic the camera shows holds it: the green-light stall of a learned policy, which no expert
+    label asks for. ``moving`` when the ego is not standing.
+    """
+    reason = STOP_REASONS[stop_reason(world)]
+    if reason not in ("red_light", "unseen"):
+        return reason
+    signal = next_signal(world)
+    at_green_line = signal is not None and signal[0] < AT_LINE_M and signal[1] == GREEN
+    return "green_light" if at_green_line else reason
+
+
 def pedestrian_in_path(world: World, ahead_m: float) -> bool:
     """True when a pedestrian the camera sees is in the route path within ``ahead_m`` metres, now or
     ``PED_PREVIEW_S`` later (within ``PED_PATH_HALF_WIDTH_M`` of it)."""
