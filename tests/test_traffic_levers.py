@@ -39,7 +39,11 @@ def test_episodes_are_paired_by_id_and_compared_with_the_recipe_and_the_expert()
     row = {"variant": "focus", "seed": 0, "set": "traffic", "wall_s": 600.0, "cell": cell}
     table = levers.markdown([row])
     assert "| focus | 0 | traffic | 4/6 (expert 6) |" in table and "| 0.67 | +0.33 [" in table
-    assert table.rstrip().endswith("| 2 | 10.0 |")
+    assert table.rstrip().endswith("| 2 | 0 | 10.0 |")
+    green = {"end_reason": "stuck", "stuck_cause": "green_light"}
+    stuck = [green, {"end_reason": "stuck"}, {"end_reason": "goal"}, green]
+    assert levers.stuck_causes(stuck) == {"green_light": 2, "unrecorded": 1}
+    assert levers.stuck_text(levers.stuck_causes(stuck)) == "3: green_light 2, unrecorded 1"
 
 
 def test_the_guidance_table_pairs_an_intervention_with_the_policys_own_predictions() -> None:
@@ -47,3 +51,8 @@ def test_the_guidance_table_pairs_an_intervention_with_the_policys_own_predictio
     cell = levers.compare(fed, own, _episodes([1, 1, 1, 1]))
     table = levers.guidance_markdown([{"variant": "recipe", "seed": 0, "mode": "gt", "cell": cell}])
     assert "| recipe | 0 | gt | 3/4 | +0.50 [" in table
+
+
+def test_an_unfinished_evaluation_is_skipped_not_run_when_only_reporting(tmp_path) -> None:
+    assert levers.evaluate(tmp_path, "recipe/seed0", "tiny", ["policy=expert"], run=False) is None
+    assert not (tmp_path / "logs").exists()

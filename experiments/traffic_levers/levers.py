@@ -18,7 +18,7 @@ window's predictions), paired by episode with its own predictions (``none``).
 
 Everything resumes: a finished run (``policy.ckpt``) or evaluation (``closed_loop.json``) is kept, a
 killed ``mtlfd-dagger`` run continues where it stopped. ``--report-only`` writes the table from what
-is finished.
+is finished (and runs nothing).
 
     python experiments/traffic_levers/levers.py --variants recipe focus+lbc_sampling --seeds 0
 """
@@ -114,10 +114,15 @@ def train(out: Path, variant: str, seed: int) -> Path:
     return run_dir
 
 
-def evaluate(out: Path, name: str, eval_set: str, policy: Sequence[str]) -> list[dict[str, Any]]:
-    """The episodes of ``policy`` (``checkpoint=...`` or ``policy=expert``) on an evaluation set."""
+def evaluate(
+    out: Path, name: str, eval_set: str, policy: Sequence[str], run: bool = True
+) -> list[dict[str, Any]] | None:
+    """The episodes of ``policy`` (``checkpoint=...`` or ``policy=expert``) on an evaluation set;
+    ``None`` when it is not finished and ``run`` is False."""
     result = out / "eval" / name / eval_set
     if not (result / "closed_loop.json").is_file():
+        if not run:
+            return None
         cmd = [sys.executable, "-m", "mtlfd.cli.evaluate", *EVAL_SETS[eval_set], *policy, "workers=2",
                "progress=false", f"out_dir={result}", f"hydra.run.dir={result}/hydra"]  # fmt: skip
         run_logged(cmd, out / "logs" / f"eval_{name.replace('/', '_')}_{eval_set}.log")
@@ -162,7 +167,18 @@ def compare(
             column(mine, "route_completion"), column(theirs, "route_completion")
         ),
         "collisions": int(sum(column(mine, "collision_vehicle")) + sum(column(mine, "collision_pedestrian"))),
+        "stuck_causes": stuck_causes([mine[i] for i in ids]),
     }
+
+
+def stuck_causes(episodes: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """How many of the episodes ended ``stuck``, by ``stuck_cause`` (``unrecorded`` in older results)."""
+    causes: dict[str, int] = {}
+    for e in episodes:
+        if e.get("end_reason") == "stuck":
+            cause = str(e.get("stuck_cause") or "unrecorded")
+            causes[cause] = causes.get(cause, 0) + 1
+    return dict(sorted(causes.items()))
 
 
 def interval(values: Sequence[float]) -> str:
@@ -185,12 +201,18 @@ def guidance_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def stuck_text(causes: Mapping[str, int]) -> str:
+    """``9: green_light 3, vehicle 6``, or ``0``."""
+    total = sum(causes.values())
+    return f"{total}: " + ", ".join(f"{k} {n}" for k, n in causes.items()) if total else "0"
+
+
 def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     """The lever table: one line per (variant, seed, evaluation set)."""
     lines = [
         "| variant | seed | set | success | 95% CI | x expert | Δ success vs recipe | Δ route completion | "
-        "route completion | collisions | wall (min) |",
-        "|---|---:|---|---:|---|---:|---|---|---:|---:|---:|",
+        "route completion | collisions | stuck: cause | wall (min) |",
+        "|---|---:|---|---:|---|---:|---|---|---:|---:|---|---:|",
     ]
     for r in rows:
         c = r["cell"]
@@ -199,7 +221,8 @@ def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
             f"| {r['variant']} | {r['seed']} | {r['set']} | {c['successes']}/{c['episodes']} "
             f"(expert {c['expert_successes']}) | [{c['success_ci'][0]:.2f}, {c['success_ci'][1]:.2f}] | "
             f"{x_expert} | {interval(c['success_diff'])} | {interval(c['completion_diff'])} | "
-            f"{c['route_completion']:.2f} | {c['collisions']} | {r['wall_s'] / 60:.1f} |"
+            f"{c['route_completion']:.2f} | {c['collisions']} | {stuck_text(c.get('stuck_causes', {}))} | "
+            f"{r['wall_s'] / 60:.1f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -228,32 +251,40 @@ def main(argv: Sequence[str] | None = None) -> None:
     if unknown_sets:
         parser.error(f"unknown evaluation sets {unknown_sets}; valid: {', '.join(EVAL_SETS)}")
     rows, guidance = [], []
+    run = not args.report_only
     for seed in args.seeds:
         runs = {}
         for variant in variants:
             run_dir = args.out / "runs" / variant / f"seed{seed}"
-            if not args.report_only:
+            if run:
                 train(args.out, variant, seed)
             if (run_dir / "policy.ckpt").is_file():
                 runs[variant] = run_dir
         for eval_set in args.sets:
             if "recipe" not in runs:
                 continue
-            expert = evaluate(args.out, "expert", eval_set, ["policy=expert"])
-            scored = {v: evaluate(args.out, f"{v}/seed{seed}", eval_set, [f"checkpoint={d / 'policy.ckpt'}"])
+            expert = evaluate(args.out, "expert", eval_set, ["policy=expert"], run)
+            scored = {v: evaluate(args.out, f"{v}/seed{seed}", eval_set, [f"checkpoint={d / 'policy.ckpt'}"],
+                                  run)
                       for v, d in runs.items()}  # fmt: skip
+            if expert is None or scored["recipe"] is None:
+                continue
             for variant, episodes in scored.items():
+                if episodes is None:
+                    continue
                 wall = json.loads((runs[variant] / "wall.json").read_text())["wall_s"]
                 cell = compare(episodes, scored["recipe"], expert)
                 rows.append({"variant": variant, "seed": seed, "set": eval_set, "wall_s": wall, "cell": cell,
                              "overrides": overrides_of(variant)})  # fmt: skip
         for variant, run_dir in runs.items() if args.interventions else ():
             policy = [f"checkpoint={run_dir / 'policy.ckpt'}"]
-            own = evaluate(args.out, f"{variant}/seed{seed}", args.guidance_set, policy)
-            expert = evaluate(args.out, "expert", args.guidance_set, ["policy=expert"])
+            own = evaluate(args.out, f"{variant}/seed{seed}", args.guidance_set, policy, run)
+            expert = evaluate(args.out, "expert", args.guidance_set, ["policy=expert"], run)
             for mode in args.interventions:
                 name = f"{variant}/seed{seed}/{mode}"
-                fed = evaluate(args.out, name, args.guidance_set, [*policy, f"intervention={mode}"])
+                fed = evaluate(args.out, name, args.guidance_set, [*policy, f"intervention={mode}"], run)
+                if own is None or expert is None or fed is None:
+                    continue
                 guidance.append({"variant": variant, "seed": seed, "mode": mode, "set": args.guidance_set,
                                  "cell": compare(fed, own, expert)})  # fmt: skip
     args.results.mkdir(parents=True, exist_ok=True)
