@@ -107,11 +107,16 @@ def test_a_stuck_episode_says_what_held_the_ego_and_whether_the_expert_would_go(
     assert row["end_reason"] == "stuck" and row["duration_s"] < 3.0
     # mid-block on an empty road nothing the camera shows holds it, and the expert drives on
     assert row["stuck_cause"] == "unseen" and row["stuck_expert_go"] is True
+    assert row["stuck_cause_s"] == {"unseen": pytest.approx(row["duration_s"], abs=0.2)}
     expert = run_suite(_suite(), PolicySpec("expert"), workers=1, progress=False)
-    assert {(r["stuck_cause"], r["stuck_expert_go"]) for r in expert["episodes"]} == {("", None)}
+    stood = {(r["stuck_cause"], str(r["stuck_cause_s"]), r["stuck_expert_go"]) for r in expert["episodes"]}
+    assert stood == {("", "{}", None)}
     _, md = write_results({**expert, "episodes": [*expert["episodes"], row]}, tmp_path)
     assert "## How the episodes end" in md.read_text()
     assert "| straight | empty | 3 | 0 | 0 | 1 | 0 | unseen 1 (1) |" in md.read_text()
+    yielding = {**row, "stuck_cause": "junction", "stuck_cause_s": {"green_light": 30.0, "junction": 60.0}}
+    _, md = write_results({**expert, "episodes": [row, yielding]}, tmp_path)
+    assert "| 0 | 0 | 0 | 2 | 0 | junction 1 (1), unseen 1 (1); 1 stood at a green line |" in md.read_text()
 
 
 def test_same_suite_checkpoint_and_seed_give_same_scores(small_camera_ckpt: Path) -> None:

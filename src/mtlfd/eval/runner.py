@@ -138,6 +138,7 @@ def run_episode(policy: Any, spec: EpisodeSpec, env: Any, video: bool = False) -
     obs, info, seed = _route_reset(env, spec)
     policy.reset(env)
     tracker = simlink.StepTracker(env, info)
+    stand = simlink.StandTracker(env)
     overlay = simlink.Overlay(env, policy) if video else None
     metrics = EpisodeMetrics()
     result = EpisodeResult({})
@@ -149,13 +150,13 @@ def run_episode(policy: Any, spec: EpisodeSpec, env: Any, video: bool = False) -
             result.frames.append(overlay.frame(obs, info, action))
         obs, _, terminated, truncated, info = env.step(action)
         metrics.add(tracker.facts(info))
+        stand.update()
         if terminated or truncated:
             reason = simlink.end_reason(info, terminated)
             break
     metrics.end_reason = reason
-    stand = simlink.standing_facts(env) if reason == "stuck" else {"stuck_cause": "", "stuck_expert_go": None}
     meta = {**spec.meta(), "route_seed": seed, "route_m": simlink.route_length_m(env), "timeout_s": limit_s}
-    result.row = {**episode_row(meta, metrics), **stand}
+    result.row = {**episode_row(meta, metrics), **stand.facts(stuck=reason == "stuck")}
     return result
 
 
@@ -353,9 +354,10 @@ END_REASONS: tuple[str, ...] = ("goal", "collision", "offroad", "stuck", "timeou
 def endings_table(results: Mapping[str, Any]) -> str:
     """How the episodes of each (task, traffic) end, with why the ``stuck`` ones stood.
 
-    The last column counts each ``stuck_cause`` (:func:`mtlfd.eval.simlink.standing_facts`) and, in
-    brackets, how many of those the expert would have driven on from; ``unrecorded`` for results written
-    before the causes were recorded.
+    The last column counts each ``stuck_cause`` (:class:`mtlfd.eval.simlink.StandTracker`, the cause
+    that held the final stand longest) with, in brackets, how many of those the expert would have
+    driven on from; then how many of the stands spent a second or more at a green stop line with
+    nothing in the way (the stall). ``unrecorded`` for results written before the causes were.
     """
     groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
     for row in results["episodes"]:
@@ -364,18 +366,31 @@ def endings_table(results: Mapping[str, Any]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (task, traffic), rows in sorted(groups.items()):
         counts = [str(sum(r["end_reason"] == reason for r in rows)) for reason in END_REASONS]
-        stuck = [r for r in rows if r["end_reason"] == "stuck"]
-        causes: dict[str, list[bool]] = {}
-        for r in stuck:
-            causes.setdefault(str(r.get("stuck_cause") or "unrecorded"), []).append(
-                bool(r.get("stuck_expert_go"))
+        lines.append(
+            "| "
+            + " | ".join(
+                [task, traffic, *counts, _stuck_causes([r for r in rows if r["end_reason"] == "stuck"])]
             )
-        described = ", ".join(
-            f"{cause} {len(go)}" + ("" if cause == "unrecorded" else f" ({sum(go)})")
-            for cause, go in sorted(causes.items())
+            + " |"
         )
-        lines.append("| " + " | ".join([task, traffic, *counts, described or "–"]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _stuck_causes(stuck: Sequence[Mapping[str, Any]]) -> str:
+    """``junction 5 (5), red_light 3 (0); 4 stood at a green line`` for a cell's stuck rows."""
+    if not stuck:
+        return "–"
+    causes: dict[str, list[bool]] = {}
+    for r in stuck:
+        causes.setdefault(str(r.get("stuck_cause") or "unrecorded"), []).append(
+            bool(r.get("stuck_expert_go"))
+        )
+    text = ", ".join(
+        f"{cause} {len(go)}" + ("" if cause == "unrecorded" else f" ({sum(go)})")
+        for cause, go in sorted(causes.items())
+    )
+    at_green = sum(float((r.get("stuck_cause_s") or {}).get("green_light", 0.0)) >= 1.0 for r in stuck)
+    return text + (f"; {at_green} stood at a green line" if at_green else "")
 
 
 def write_results(

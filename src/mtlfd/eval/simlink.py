@@ -132,22 +132,51 @@ def end_reason(info: Mapping[str, Any], terminated: bool) -> str:
     return str(info.get("done_reason") or ("stuck" if terminated else "timeout"))
 
 
-def standing_facts(env: Any) -> dict[str, Any]:
-    """Why the ego of a ``stuck`` episode stands, and whether the expert would drive on from there.
+class StandTracker:
+    """What held the ego through its current stand, step by step (it starts over whenever the ego moves).
 
-    ``stuck_cause`` is :func:`mtlfd.sim.affordances.stand_cause` (``green_light`` is the stall no
-    expert makes); ``stuck_expert_go`` is True when a fresh expert put in the ego's place applies
-    more throttle than brake: the stand is the policy's own, not a hold the expert would keep too.
+    Each standing step is put down to :func:`mtlfd.sim.affordances.stand_cause` (``green_light`` is
+    the stall no expert makes). A stand that ends an episode ``stuck`` lasts ``stuck_s`` (90 s), long
+    enough for the lights to cycle, so the last step's cause alone says little: the tracker keeps the
+    seconds of each cause.
     """
-    from mtlfd.names import BRAKE, THROTTLE
-    from mtlfd.registries import EXPERTS
-    from mtlfd.sim.affordances import stand_cause
 
-    world = env.unwrapped.world
-    expert = EXPERTS.build(dict(env.unwrapped.cfg.expert))
-    expert.reset()
-    controls = np.asarray(expert(world))
-    return {"stuck_cause": stand_cause(world), "stuck_expert_go": bool(controls[THROTTLE] > controls[BRAKE])}
+    def __init__(self, env: Any) -> None:
+        self.env = env.unwrapped
+        self.dt = step_seconds(env)
+        self.seconds: dict[str, float] = {}
+
+    def update(self) -> None:
+        """Books the step just taken."""
+        from mtlfd.sim.affordances import stand_cause
+
+        cause = stand_cause(self.env.world)
+        if cause == "moving":
+            self.seconds = {}
+        else:
+            self.seconds[cause] = self.seconds.get(cause, 0.0) + self.dt
+
+    def facts(self, stuck: bool) -> dict[str, Any]:
+        """The stand fields of an episode's row; empty (``""``, ``{}``, ``None``) unless it ended ``stuck``.
+
+        For a ``stuck`` episode: its final stand's seconds by cause (``stuck_cause_s``), the cause that
+        held it longest (``stuck_cause``), and whether a fresh expert put in the ego's place now would
+        drive on, more throttle than brake (``stuck_expert_go``). A stand the expert would not keep
+        is the policy's; one it would keep is the traffic's.
+        """
+        from mtlfd.names import BRAKE, THROTTLE
+        from mtlfd.registries import EXPERTS
+
+        if not stuck:
+            return {"stuck_cause": "", "stuck_cause_s": {}, "stuck_expert_go": None}
+        expert = EXPERTS.build(dict(self.env.cfg.expert))
+        expert.reset()
+        controls = np.asarray(expert(self.env.world))
+        return {
+            "stuck_cause": max(self.seconds, key=self.seconds.__getitem__) if self.seconds else "",
+            "stuck_cause_s": {cause: round(s, 3) for cause, s in sorted(self.seconds.items())},
+            "stuck_expert_go": bool(controls[THROTTLE] > controls[BRAKE]),
+        }
 
 
 class Overlay:
