@@ -47,6 +47,8 @@ LEVERS: dict[str, tuple[str, ...]] = {
     "focus": ("sim.sensors.rgb.type=focus_camera", "sim.sensors.rgb.width=256", "encoder=split_views"),
     # lever 5: LBC's replay weighting by brake disagreement, and no labels for the last 0.5 s before a crash
     "lbc_sampling": ("dagger.disagreement_weight=4", "dagger.drop_before_collision_s=0.5"),
+    # the go from a standstill (1 % of the frames; go_probe.py) drawn 4x as often: data.sampling's `start`
+    "go_sampling": ("+data.sampling.start=4",),
     # lever 5: LBC's beta schedule over the recipe's six iterations
     "lbc_beta": ("dagger.beta=lbc", "dagger.iterations=6"),
     # lever 1: the control head reads the predictions plus a narrow residual, with teacher forcing
