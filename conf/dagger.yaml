@@ -43,7 +43,9 @@ dagger:
   # LBC-style options (docs/dagger.md, "LBC-style options"), all off (null):
   # seconds before a collision whose frames a collision rollout leaves out of the aggregate (LBC: 0.5)
   drop_before_collision_s: null
-  # w: a frame is drawn for training with weight 1 + w * |policy brake - expert brake|
+  # w: a frame is drawn for training with weight 1 + w * d, d = the largest |policy - expert| over the
+  # controls of disagreement_on (capped at 1); LBC weighs every output: [steer, throttle, brake]
   disagreement_weight: null
+  disagreement_on: [brake]
   # share of each iteration's rollouts driven in the traffic of the suite's traffic cells
   traffic_share: null

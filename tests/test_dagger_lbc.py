@@ -1,5 +1,5 @@
 """DAgger as Learning by Cheating runs it: the beta schedule, collision tails left out, sampling by
-brake disagreement, rollouts in the suite's traffic. Every option is off by default."""
+control disagreement, rollouts in the suite's traffic. Every option is off by default."""
 
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ from test_dagger import SETTINGS, ConstantPolicy, NoBrakeExpert
 from mtlfd.dagger import collect
 from mtlfd.dagger.collect import INDEX_STRIDE, POLICY_CONTROLS, RolloutPlan, TrafficCell
 from mtlfd.dagger.loop import DaggerConfig, DaggerRun, lbc_beta
-from mtlfd.dagger.weights import AggregateDataModule, brake_disagreement
+from mtlfd.dagger.weights import AggregateDataModule, disagreement
 from mtlfd.data import store
 from mtlfd.data.datamodule import DemoDataModule
 from mtlfd.data.sampling import DISAGREEMENT, window_weights
-from mtlfd.names import BRAKE
+from mtlfd.names import BRAKE, STEER
 
 #: Seed 0 of the tiny town: a policy that never brakes rear-ends traffic at frame 188 (no takeovers).
 COLLISION_SEED = 0
@@ -172,11 +172,11 @@ def test_a_rollout_that_would_keep_no_frame_is_not_written(tmp_path: Path) -> No
     assert store.complete_episodes(tmp_path / "data") == {}
 
 
-# ---- 3. sampling by brake disagreement --------------------------------------------------------------
+# ---- 3. sampling by control disagreement ------------------------------------------------------------
 def test_a_policy_that_never_brakes_disagrees_by_the_experts_brake(collisions: dict[str, Path]) -> None:
     expert_brake = store.DemoStore(collisions["whole"]).read(INDEX_STRIDE, "controls")[:, BRAKE]
     assert expert_brake.max() > 0.5  # the expert braked hard before the crash
-    np.testing.assert_allclose(brake_disagreement(collisions["whole"]), expert_brake)
+    np.testing.assert_allclose(disagreement(collisions["whole"]), expert_brake)
 
 
 def _aggregate(root: Path, policy_brake: np.ndarray) -> Path:
@@ -208,6 +208,28 @@ def test_sampling_weights_rise_with_brake_disagreement(tmp_path: Path) -> None:
     assert (np.diff(rollout) > 0).all()
 
 
+def test_the_disagreement_counts_the_controls_it_is_asked_to(tmp_path: Path) -> None:
+    root = make_synthetic_store(tmp_path / "data", [6])
+    arrays = synthetic_episode(6, seed=1)
+    proposals = arrays["controls"].copy()
+    proposals[:, BRAKE] += 0.25  # brakes 0.25 too hard
+    proposals[:, STEER] += 1.5  # and steers 1.5 off: more than the cap
+    store.write_episode(
+        root, INDEX_STRIDE, {**arrays, POLICY_CONTROLS: proposals}, {"seed": 1, "source": "dagger"}
+    )
+    rollout = slice(6, 12)  # the demonstration's 6 frames come first
+    np.testing.assert_allclose(disagreement(root)[rollout], 0.25, rtol=1e-6)
+    np.testing.assert_allclose(disagreement(root, ("steer", "throttle", "brake"))[rollout], 1.0)
+    assert disagreement(root, ("steer",))[:6].tolist() == [0.0] * 6  # no policy drove the demonstration
+    with pytest.raises(
+        ValueError, match=r"dagger\.disagreement_on=\['speed'\] must list controls of steer, "
+    ):
+        AggregateDataModule(str(root), history=2, batch_size=4, val_fraction=0.0, disagreement_on=["speed"])
+    dagger = OmegaConf.to_container(_compose("dagger.disagreement_on=[]").dagger, resolve=True)
+    with pytest.raises(ValueError, match=r"disagreement_on=\[\] must list controls"):
+        DaggerConfig.from_mapping(dagger)
+
+
 def test_disagreement_and_events_weigh_a_window_by_the_larger_weight() -> None:
     labels = {"controls": np.array([[0, 0, 0.5], [0, 0, 0], [0, 0, 0]], np.float32),
               DISAGREEMENT: np.array([0.2, 0.2, 1.0], np.float32)}  # fmt: skip
@@ -215,19 +237,19 @@ def test_disagreement_and_events_weigh_a_window_by_the_larger_weight() -> None:
     np.testing.assert_allclose(weights, [2.0, 1.6, 4.0])  # max(brake's 2, 1 + 3 * 0.2), 1.6, 1 + 3 * 1
 
 
-def test_brake_disagreement_needs_daggers_aggregate(tmp_path: Path) -> None:
+def test_the_disagreement_needs_daggers_aggregate(tmp_path: Path) -> None:
     root = _aggregate(tmp_path / "data", np.zeros(8, np.float32))
     plain = DemoDataModule(str(root), history=2, batch_size=4, val_fraction=0.0, sampling={DISAGREEMENT: 1.0})
     plain.setup()
     with pytest.raises(
-        ValueError, match=r"needs the policy's brake of every frame, .* dagger\.disagreement_weight"
+        ValueError, match=r"needs the policy's controls of every frame, .* dagger\.disagreement_weight"
     ):
         plain.train_dataloader()
     old = make_synthetic_store(tmp_path / "old", [8])
     # a rollout recorded before rollouts kept the policy's proposals
     store.write_episode(old, INDEX_STRIDE, synthetic_episode(8), {"seed": 1, "source": "dagger"})
     with pytest.raises(store.DatasetError, match=f"holds no {POLICY_CONTROLS}"):
-        brake_disagreement(old)
+        disagreement(old)
 
 
 def test_the_disagreement_weight_reaches_the_iterations_training(tmp_path: Path) -> None:

@@ -47,6 +47,12 @@ LEVERS: dict[str, tuple[str, ...]] = {
     "focus": ("sim.sensors.rgb.type=focus_camera", "sim.sensors.rgb.width=256", "encoder=split_views"),
     # lever 5: LBC's replay weighting by brake disagreement, and no labels for the last 0.5 s before a crash
     "lbc_sampling": ("dagger.disagreement_weight=4", "dagger.drop_before_collision_s=0.5"),
+    # lever 5, as LBC weighs its replay: the disagreement in every control, not the brake alone
+    "lbc_controls": (
+        "dagger.disagreement_weight=4",
+        "dagger.drop_before_collision_s=0.5",
+        "dagger.disagreement_on=[steer,throttle,brake]",
+    ),
     # the go from a standstill (1 % of the frames; go_probe.py) drawn 4x as often: data.sampling's `start`
     "go_sampling": ("+data.sampling.start=4",),
     # lever 5: LBC's beta schedule over the recipe's six iterations

@@ -85,8 +85,8 @@ STOP_REASONS: tuple[str, ...] = ("moving", "vehicle", "pedestrian", "red_light",
 
 #: Continuous controls: steer in [-1, 1] (positive = right), throttle and brake in [0, 1].
 CONTROLS: tuple[str, ...] = ("steer", "throttle", "brake")
-#: Columns of the throttle and the brake in a control vector.
-THROTTLE, BRAKE = CONTROLS.index("throttle"), CONTROLS.index("brake")
+#: Columns of the steer, the throttle and the brake in a control vector.
+STEER, THROTTLE, BRAKE = (CONTROLS.index(c) for c in ("steer", "throttle", "brake"))
 
 #: Caps used to fill "nothing there" entries and to scale regressions (metres / m/s).
 DISTANCE_CAP_M: float = 50.0

@@ -11,7 +11,7 @@ selection suites (:mod:`mtlfd.dagger.select`), and scores it on the suite.
 Four options, all off by default, run DAgger as Learning by Cheating does (Chen et al., 2019;
 ``docs/dagger.md``, "LBC-style options"): LBC's beta schedule (``dagger.beta: lbc``,
 :func:`lbc_beta`), collision tails left out of the aggregate (``dagger.drop_before_collision_s``),
-sampling by policy-expert brake disagreement (``dagger.disagreement_weight``,
+sampling by policy-expert control disagreement (``dagger.disagreement_weight``,
 :mod:`mtlfd.dagger.weights`) and a share of the rollouts driven in the suite's traffic
 (``dagger.traffic_share``).
 
@@ -129,8 +129,9 @@ class DaggerConfig:
             many seconds are not added to the aggregate (LBC drops them: no expert label recovers
             from them); ``None`` keeps every frame.
         disagreement_weight: ``w``: a rollout frame is drawn for training with weight
-            ``1 + w * |policy brake - expert brake|`` (:mod:`mtlfd.dagger.weights`); ``None``: no such
-            weighting.
+            ``1 + w * d``, ``d`` the largest ``|policy - expert|`` over the controls of
+            ``disagreement_on`` (:mod:`mtlfd.dagger.weights`); ``None``: no such weighting.
+        disagreement_on: the controls whose disagreement counts (of ``names.CONTROLS``).
         traffic_share: the share of each iteration's rollouts driven in the traffic of the suite's
             traffic cells (:func:`mtlfd.dagger.collect.traffic_cells`); ``None``: every rollout drives
             in the demonstrations' traffic.
@@ -150,6 +151,7 @@ class DaggerConfig:
     select: selection.SelectConfig | None = None
     drop_before_collision_s: float | None = None
     disagreement_weight: float | None = None
+    disagreement_on: tuple[str, ...] = ("brake",)
     traffic_share: float | None = None
 
     @classmethod
@@ -201,8 +203,18 @@ class DaggerConfig:
                 cfg, "drop_before_collision_s", ">= 0", lambda v: v >= 0
             ),
             disagreement_weight=_optional_number(cfg, "disagreement_weight", "> 0", lambda v: v > 0),
+            disagreement_on=_disagreement_on(cfg.get("disagreement_on", ["brake"])),
             traffic_share=_optional_number(cfg, "traffic_share", "in [0, 1]", lambda v: 0 <= v <= 1),
         )
+
+
+def _disagreement_on(value: Any) -> tuple[str, ...]:
+    """``dagger.disagreement_on`` as a tuple of control names, checked."""
+    from mtlfd.dagger.weights import control_columns
+
+    controls = tuple(str(c) for c in _as_list(value))
+    control_columns(controls)
+    return controls
 
 
 def _beta(value: Any, iterations: Any) -> tuple[float, ...]:
@@ -377,7 +389,10 @@ class DaggerRun:
             cfg = self.train_cfg(k, data_dir, val_dir)
             datamodule = None  # train() builds the stock one from cfg.data
             if DISAGREEMENT in (cfg.data.get("sampling") or {}):
-                datamodule = AggregateDataModule.from_cfg(OmegaConf.to_container(cfg.data, resolve=True))
+                datamodule = AggregateDataModule.from_cfg(
+                    OmegaConf.to_container(cfg.data, resolve=True),
+                    disagreement_on=self.settings.disagreement_on,
+                )
             train(cfg, datamodule=datamodule)
         return json.loads(summary.read_text())
 

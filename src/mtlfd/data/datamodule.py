@@ -107,12 +107,13 @@ class DemoDataModule(L.LightningDataModule):
         self.val_set: WindowDataset | None = None
 
     @classmethod
-    def from_cfg(cls, cfg: Mapping[str, Any]) -> DemoDataModule:
+    def from_cfg(cls, cfg: Mapping[str, Any], **extra: Any) -> DemoDataModule:
         """Builds from a ``conf/data/*.yaml`` mapping (its ``generate:`` section is ignored here) and
         runs :meth:`check_windows`, so ``mtlfd-train`` refuses a ``data.history`` that no episode
-        holds before any work (built directly, the module checks it in :meth:`setup`)."""
+        holds before any work (built directly, the module checks it in :meth:`setup`). ``extra``
+        goes to the constructor too (a subclass's own arguments)."""
         kwargs = {k: v for k, v in dict(cfg).items() if k != "generate"}
-        datamodule = cls(**kwargs)
+        datamodule = cls(**kwargs, **extra)
         datamodule.check_windows()
         return datamodule
 

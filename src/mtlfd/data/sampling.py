@@ -15,10 +15,11 @@ halt     the ``halt`` primitive
 brake    the expert brakes: brake > 0.1
 ======== ==================================================================================
 
-One weight is continuous rather than an event: ``brake_disagreement: w`` (:data:`DISAGREEMENT`)
-gives a window ``1 + w * d``, ``d`` being its current frame's ``|policy brake - expert brake|``. No
-dataset holds ``d``: DAgger adds it to the training labels of its aggregate
-(``dagger.disagreement_weight``, :mod:`mtlfd.dagger.weights`), 0 on the demonstrations. With events
+One weight is continuous rather than an event: ``disagreement: w`` (:data:`DISAGREEMENT`) gives a
+window ``1 + w * d``, ``d`` in [0, 1] being how far the policy's controls at its current frame were
+from the expert's (``dagger.disagreement_on``). No dataset holds ``d``: DAgger adds it to the
+training labels of its aggregate (``dagger.disagreement_weight``, :mod:`mtlfd.dagger.weights`), 0
+on the demonstrations. With events
 set too, a window takes the larger of the two weights.
 """
 
@@ -46,9 +47,10 @@ EVENTS: dict[str, Callable[[Mapping[str, np.ndarray]], np.ndarray]] = {
     "brake": lambda labels: np.asarray(labels["controls"])[:, BRAKE] > 0.1,
 }
 
-#: The continuous weight's key in ``data.sampling`` and in the labels: per-frame
-#: ``|policy brake - expert brake|`` in [0, 1], which only DAgger's aggregate carries.
-DISAGREEMENT: str = "brake_disagreement"
+#: The continuous weight's key in ``data.sampling`` and in the labels: per-frame policy-expert
+#: control disagreement in [0, 1] (:func:`mtlfd.dagger.weights.disagreement`), which only DAgger's
+#: aggregate carries.
+DISAGREEMENT: str = "disagreement"
 
 
 def check_sampling(sampling: Mapping[str, float] | None) -> None:
@@ -89,7 +91,7 @@ def window_weights(
         return weights
     if DISAGREEMENT in sampling and DISAGREEMENT not in labels:
         raise ValueError(
-            f"data.sampling.{DISAGREEMENT} needs the policy's brake of every frame, which only DAgger's "
+            f"data.sampling.{DISAGREEMENT} needs the policy's controls of every frame, which only DAgger's "
             "aggregate carries; set dagger.disagreement_weight instead"
         )
     current = {key: np.asarray(value)[ends] for key, value in labels.items()}
