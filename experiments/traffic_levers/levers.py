@@ -288,10 +288,12 @@ def main(argv: Sequence[str] | None = None) -> None:
             policy = [f"checkpoint={run_dir / 'policy.ckpt'}"]
             own = evaluate(args.out, f"{variant}/seed{seed}", args.guidance_set, policy, run)
             expert = evaluate(args.out, "expert", args.guidance_set, ["policy=expert"], run)
+            if own is None or expert is None:
+                continue
             for mode in args.interventions:
                 name = f"{variant}/seed{seed}/{mode}"
                 fed = evaluate(args.out, name, args.guidance_set, [*policy, f"intervention={mode}"], run)
-                if own is None or expert is None or fed is None:
+                if fed is None:
                     continue
                 guidance.append({"variant": variant, "seed": seed, "mode": mode, "set": args.guidance_set,
                                  "cell": compare(fed, own, expert)})  # fmt: skip

@@ -19,8 +19,7 @@ One weight is continuous rather than an event: ``disagreement: w`` (:data:`DISAG
 window ``1 + w * d``, ``d`` in [0, 1] being how far the policy's controls at its current frame were
 from the expert's (``dagger.disagreement_on``). No dataset holds ``d``: DAgger adds it to the
 training labels of its aggregate (``dagger.disagreement_weight``, :mod:`mtlfd.dagger.weights`), 0
-on the demonstrations. With events
-set too, a window takes the larger of the two weights.
+on the demonstrations. With events set too, a window takes the larger of the two weights.
 """
 
 from __future__ import annotations

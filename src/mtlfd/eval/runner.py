@@ -366,13 +366,8 @@ def endings_table(results: Mapping[str, Any]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (task, traffic), rows in sorted(groups.items()):
         counts = [str(sum(r["end_reason"] == reason for r in rows)) for reason in END_REASONS]
-        lines.append(
-            "| "
-            + " | ".join(
-                [task, traffic, *counts, _stuck_causes([r for r in rows if r["end_reason"] == "stuck"])]
-            )
-            + " |"
-        )
+        stuck = _stuck_causes([r for r in rows if r["end_reason"] == "stuck"])
+        lines.append("| " + " | ".join([task, traffic, *counts, stuck]) + " |")
     return "\n".join(lines) + "\n"
 
 
