@@ -61,6 +61,8 @@ LEVERS: dict[str, tuple[str, ...]] = {
     "both": ("model.control_input=both", "model.teacher_forcing=0.5"),
     # the stride-4 stem (issue 26's encoder table)
     "s4": ("encoder=small_cnn_s4",),
+    # bf16 autocast in training (issue 26: 1.29-1.41x the fp32 step); weights and optimizer stay fp32
+    "bf16": ("trainer.precision=bf16-mixed",),
     # lever 4: the copycat check
     "history3": ("data.history=3",),
 }
