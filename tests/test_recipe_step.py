@@ -62,3 +62,18 @@ def test_recipe_step_refuses_a_folder_that_is_no_dataset(tmp_path: Path) -> None
     )  # fmt: skip
     assert done.returncode == 2 and "is not a dataset folder; make one with mtlfd-generate" in done.stderr
     assert not (tmp_path / "recipe_step.json").exists()
+
+
+def test_recipe_step_refuses_a_baseline_dataset_that_is_no_dataset(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "card.json").write_text("{}")
+    done = subprocess.run(
+        [sys.executable, "benchmarks/recipe_step.py", "--data", str(data), "--baseline-data",
+         str(tmp_path / "old"), "--out", str(tmp_path)],
+        capture_output=True, text=True, cwd=REPO_ROOT, timeout=120,
+    )  # fmt: skip
+    assert (
+        done.returncode == 2 and f"--baseline-data {tmp_path / 'old'} is not a dataset folder" in done.stderr
+    )
+    assert not (tmp_path / "recipe_step.json").exists()
