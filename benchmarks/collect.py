@@ -4,7 +4,8 @@ Run the benchmark scripts first (each writes ``results/<name>.{json,md}``), then
 
     python benchmarks/collect.py
 
-so that every speed figure in the docs is one a script in this folder printed.
+so that every speed figure in the docs is one a script printed: a script in this folder, or a study's
+in ``experiments/`` whose summary of several runs lives in its own ``results/`` (the encoder table).
 """
 
 from __future__ import annotations
@@ -12,7 +13,10 @@ from __future__ import annotations
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-#: (results file stem, section title, the script that writes it), in data-flow order.
+ROOT = HERE.parent
+#: (results file stem, section title, the script that writes it), in data-flow order. A script named
+#: by its path from the repository root keeps its results in ``<its folder>/results/``; a bare name
+#: is a script in ``benchmarks/``.
 SECTIONS = (
     ("sim_speed", "Simulation (town, traffic, pedestrians) vs stock highway-env", "sim_speed.py"),
     ("render_speed", "Sensors: front camera and bird's-eye view", "render_speed.py"),
@@ -36,6 +40,12 @@ SECTIONS = (
         "The recipe's step in bf16 autocast beside fp32, one commit (1 thread, a loaded machine)",
         "recipe_step.py",
     ),
+    (
+        "quickstart_wall",
+        "`make quickstart` before and after issue 26's changes, one after the other",
+        "quickstart_wall.py",
+    ),
+    ("summary", "Encoders by accuracy per CPU-second", "experiments/encoder_choice/encoder_choice.py"),
     ("policy_latency_cpu", "Policy step latency vs bare model forward", "policy_latency.py"),
     ("export_runtime_cpu", "Exported policies: onnxruntime vs torch eager", "export_runtime.py"),
     ("gpu_train", "GPU training throughput, policy latency and memory", "gpu_train.py"),
@@ -50,7 +60,13 @@ NOT_RUN = {
 }
 
 
-def collect(results: Path = HERE / "results") -> str:
+def results_file(stem: str, script: str) -> Path:
+    """Where ``script`` writes the results file ``stem``.md (see :data:`SECTIONS`)."""
+    folder = (ROOT / script).parent if "/" in script else HERE
+    return folder / "results" / f"{stem}.md"
+
+
+def collect() -> str:
     """The docs page text: one section per benchmark, its table as the script wrote it."""
     parts = [
         "# Speed benchmarks\n",
@@ -63,17 +79,16 @@ def collect(results: Path = HERE / "results") -> str:
         "Regenerate this page with `python benchmarks/collect.py`.\n",
     ]
     for stem, title, script in SECTIONS:
-        table = results / f"{stem}.md"
+        table = results_file(stem, script)
         body = table.read_text().strip() if table.is_file() else NOT_RUN.get(stem, "_not run yet_")
-        parts.append(
-            f"## {title}\n\n`python benchmarks/{script}` -> `benchmarks/results/{stem}.md`\n\n{body}\n"
-        )
+        command = script if "/" in script else f"benchmarks/{script}"
+        parts.append(f"## {title}\n\n`python {command}` -> `{table.relative_to(ROOT)}`\n\n{body}\n")
     return "\n".join(parts)
 
 
 def main() -> None:
     """Writes docs/speed.md."""
-    out = HERE.parent / "docs" / "speed.md"
+    out = ROOT / "docs" / "speed.md"
     out.write_text(collect())
     print(f"wrote {out}")
 
