@@ -10,6 +10,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import torch
 from fixtures_data import synthetic_episode
 from fixtures_scripts import load_script
@@ -78,15 +79,22 @@ def test_every_policy_on_every_run_grouped_by_the_expert_brake(tmp_path: Path) -
     assert "| yes |" in report and "| predicted lead_speed |" in report
 
 
-def test_the_probe_learns_a_brake_rule_from_its_inputs() -> None:
+@pytest.mark.parametrize("loss", ["mse", "bce"])
+def test_the_probe_learns_a_brake_rule_from_its_inputs(loss: str) -> None:
     fit = load_script("experiments/traffic_cell/control_fit.py")
     rng = np.random.default_rng(0)
     inputs = rng.uniform(size=(600, 30)).astype(np.float32)
     brake = (inputs[:, 0] < 0.3).astype(np.float32)  # "brake when the lead is near"
-    probe = fit.fit_probe(inputs[:400], brake[:400], epochs=100)
+    probe = fit.fit_probe(inputs[:400], brake[:400], epochs=100, loss=loss)
     with torch.no_grad():
         held_out = probe(torch.from_numpy(inputs[400:])).squeeze(1).numpy() > 0.5
     assert (held_out == (brake[400:] > 0.5)).mean() > 0.9
+
+
+def test_an_unknown_probe_loss_lists_the_valid_ones() -> None:
+    fit = load_script("experiments/traffic_cell/control_fit.py")
+    with pytest.raises(ValueError, match="unknown probe loss 'l1'; valid: mse, bce"):
+        fit.fit_probe(np.zeros((4, 3), np.float32), np.zeros(4, np.float32), epochs=1, loss="l1")
 
 
 def test_a_predicted_variant_replaces_only_its_affordance() -> None:

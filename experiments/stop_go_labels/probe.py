@@ -52,7 +52,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "traffic_cell"))
-from control_fit import fit_probe, probe_inputs
+from control_fit import PROBE_LOSSES, fit_probe, probe_inputs
 
 from mtlfd.data.store import DemoStore
 from mtlfd.data.windows import load_labels
@@ -138,17 +138,22 @@ def score(
     return counts, aucs
 
 
-def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
-    """Fits and scores every label set's probe ``seeds`` times; counts are summed over the seeds."""
+def run(
+    data: Path, seeds: int, epochs: int, loss: str = "mse", sets: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """Fits and scores each label set's probe (``sets``, default all) ``seeds`` times with ``loss``;
+    counts are summed over the seeds."""
     labels, starts, _ = load_labels(DemoStore(data))
     train_rows, test_rows = split_rows(starts)
     brake = labels["controls"][:, BRAKE]
     rows = []
     for name, columns in label_sets().items():
+        if sets is not None and name not in sets:
+            continue
         counts = {group: [0, 0] for group in GROUPS}
         aucs: dict[str, list[float]] = {decision: [] for decision in DECISIONS}
         for seed in range(seeds):
-            probe = fit_probe(set_inputs(labels, train_rows, columns), brake[train_rows], epochs, seed)
+            probe = fit_probe(set_inputs(labels, train_rows, columns), brake[train_rows], epochs, seed, loss)
             inputs = set_inputs(labels, test_rows, columns)
             said, seed_aucs = score(probe, inputs, brake[test_rows], labels["speed"][test_rows])
             for decision, value in seed_aucs.items():
@@ -163,6 +168,7 @@ def run(data: Path, seeds: int, epochs: int) -> dict[str, Any]:
         "frames": {"train": len(train_rows), "test": len(test_rows)},
         "seeds": seeds,
         "epochs": epochs,
+        "loss": loss,
         "rows": rows,
     }
 
@@ -172,7 +178,8 @@ def markdown(results: Mapping[str, Any]) -> str:
     lines = [
         f"Probe on {results['frames']['train']} frames of the even episodes of `{results['data']}` "
         f"({results['episodes']} episodes), scored on the {results['frames']['test']} frames of the "
-        f"odd ones; {results['seeds']} probe seeds, counts summed. Each cell: the share of the group's "
+        f"odd ones; {results['seeds']} probe seeds ({results.get('loss', 'mse')} loss), counts summed. "
+        "Each cell: the share of the group's "
         "frames where the probe brakes above 0.5 [95% Wilson interval] (frames); the AUC columns give the "
         "mean over the probe seeds (min-max).",
         "",
@@ -198,11 +205,13 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True, help="a dataset of schema version >= 3")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--epochs", type=int, default=100)
+    parser.add_argument("--loss", choices=PROBE_LOSSES, default="mse", help="the probe's loss")
+    parser.add_argument("--sets", nargs="+", choices=list(label_sets()), help="label sets (default: all)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (small MLPs: 1 is fastest)")
     parser.add_argument("--out", type=Path, default=RESULTS / "probe")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    results = run(args.data, args.seeds, args.epochs)
+    results = run(args.data, args.seeds, args.epochs, args.loss, args.sets)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
     args.out.with_suffix(".md").write_text(markdown(results))

@@ -146,8 +146,20 @@ def train_probe(data: Path, frames: int, seed: int) -> torch.nn.Module:
     return fit_probe(labelled_inputs(labels, rows), labels["controls"][rows, BRAKE], seed=seed)
 
 
-def fit_probe(inputs: np.ndarray, brake: np.ndarray, epochs: int = 300, seed: int = 0) -> torch.nn.Module:
-    """A 64-unit MLP regressing the brake in [0, 1] on ``inputs`` (MSE, Adam, batches of 256)."""
+#: The probe's losses on its sigmoid brake: ``mse`` (the control head's, whose gradient through a
+#: saturated sigmoid vanishes, 2(p - y)p(1 - p)) and ``bce`` (soft-target cross-entropy on the logit,
+#: gradient p - y: a missed hard brake at p = 0.02 pulls ~50x harder). Both are minimised by the
+#: conditional mean, so they differ in how well the rare brakes are fitted, not in what is fitted.
+PROBE_LOSSES = ("mse", "bce")
+
+
+def fit_probe(
+    inputs: np.ndarray, brake: np.ndarray, epochs: int = 300, seed: int = 0, loss: str = "mse"
+) -> torch.nn.Module:
+    """A 64-unit MLP regressing the brake in [0, 1] on ``inputs`` (``loss`` of :data:`PROBE_LOSSES`,
+    Adam, batches of 256)."""
+    if loss not in PROBE_LOSSES:
+        raise ValueError(f"unknown probe loss {loss!r}; valid: {', '.join(PROBE_LOSSES)}")
     torch.manual_seed(seed)
     x, y = torch.from_numpy(inputs), torch.from_numpy(brake.astype(np.float32))
     probe = torch.nn.Sequential(
@@ -156,9 +168,13 @@ def fit_probe(inputs: np.ndarray, brake: np.ndarray, epochs: int = 300, seed: in
     optimizer = torch.optim.Adam(probe.parameters(), lr=3e-3, weight_decay=1e-4)
     for _ in range(epochs):
         for batch in torch.randperm(len(x)).split(256):
-            loss = torch.nn.functional.mse_loss(probe(x[batch]).squeeze(1), y[batch])
+            if loss == "bce":
+                logit = probe[:-1](x[batch]).squeeze(1)
+                value = torch.nn.functional.binary_cross_entropy_with_logits(logit, y[batch])
+            else:
+                value = torch.nn.functional.mse_loss(probe(x[batch]).squeeze(1), y[batch])
             optimizer.zero_grad()
-            loss.backward()
+            value.backward()
             optimizer.step()
     return probe.eval()
 
