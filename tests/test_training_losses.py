@@ -13,6 +13,7 @@ from mtlfd.registry import RegistryError
 from mtlfd.training.losses import (
     LossWeights,
     build_weights,
+    control_objective,
     l2_parameters,
     l2_penalty,
     masked_affordance_mse,
@@ -149,3 +150,36 @@ def test_negative_or_unknown_weights_fail_with_one_sentence() -> None:
         RegistryError, match="unknown aux preset 'half'; valid names: affordances, full, none, primitives"
     ):
         build_weights("half")
+
+
+def _pedal_gradient(logit: float, target: float, form: str) -> float:
+    """d(control objective)/d(brake logit) for one sample whose brake is sigmoid(logit)."""
+    raw = torch.tensor([[0.0, 0.0, logit]], requires_grad=True)
+    controls = torch.cat([torch.tanh(raw[:, :1]), torch.sigmoid(raw[:, 1:])], dim=1)
+    control_objective(controls, torch.tensor([[0.0, 0.0, target]]), form).backward()
+    return float(raw.grad[0, 2])
+
+
+@pytest.mark.parametrize("logit", [-4.0, -12.0, -40.0])
+def test_bce_pedals_pulls_a_missed_hard_brake_harder_than_the_mse_and_alike_at_one_half(logit: float) -> None:
+    p = float(torch.sigmoid(torch.tensor(logit)))
+    mse, bce = _pedal_gradient(logit, 1.0, "mse"), _pedal_gradient(logit, 1.0, "bce_pedals")
+    assert mse == pytest.approx(2 * (p - 1) * p * (1 - p) / 3, rel=1e-4)  # vanishes as the sigmoid saturates
+    assert bce == pytest.approx(0.5 * (p - 1) / 3, rel=1e-4)  # (p - y), halved, over the 3 controls
+    assert _pedal_gradient(0.0, 1.0, "mse") == pytest.approx(_pedal_gradient(0.0, 1.0, "bce_pedals"))
+
+
+def test_bce_pedals_changes_the_minimised_loss_and_reports_the_control_mse() -> None:
+    net = build_network({"history": 6, "encoder": {"type": "small_cnn"}, "fusion": {"type": "attention"}})
+    batch = synthetic_batch()
+    outputs = net(batch["frames"], batch["speed"], batch["command"])
+    mse, bce = (mtlfd_loss(outputs, batch, build_weights({"type": "full", "gamma": 0, "control": form}))
+                for form in ("mse", "bce_pedals"))  # fmt: skip
+    assert torch.equal(mse["control"], bce["control"])  # train/control stays the MSE
+    assert not torch.allclose(mse["loss"], bce["loss"])
+    assert torch.isfinite(bce["loss"]) and bce["loss"] > 0
+
+
+def test_an_unknown_control_loss_is_one_sentence_with_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match=r"aux\.control='l1' is not one of mse, bce_pedals"):
+        build_weights({"type": "none", "control": "l1"})

@@ -5,3 +5,4 @@ gamma: 1.0e-5
 presence: 0.1
 speed: 0.0
 l2: all
+control: mse

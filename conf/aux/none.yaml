@@ -3,3 +3,4 @@ type: none
 gamma: 1.0e-5
 speed: 0.0  # CILRS speed prediction (not an auxiliary *guidance* task: it never feeds the controls)
 l2: all
+control: mse

@@ -4,3 +4,4 @@ beta: 0.2
 gamma: 1.0e-5
 speed: 0.0
 l2: all
+control: mse

@@ -55,6 +55,8 @@ LEVERS: dict[str, tuple[str, ...]] = {
     ),
     # the go from a standstill (1 % of the frames; go_probe.py) drawn 4x as often: data.sampling's `start`
     "go_sampling": ("+data.sampling.start=4",),
+    # the pedals' cross-entropy instead of the MSE through their sigmoid (aux.control; docs/training.md)
+    "pedal_bce": ("aux.control=bce_pedals",),
     # lever 5: LBC's beta schedule over the recipe's six iterations
     "lbc_beta": ("dagger.beta=lbc", "dagger.iterations=6"),
     # lever 1: the control head reads the predictions plus a narrow residual, with teacher forcing

@@ -15,6 +15,15 @@ guidance"), ``affordances`` and ``primitives`` (one auxiliary task each).
 The L2 term (``l2``): ``all`` squares every trainable parameter (eq. 3 read literally, what the
 presets use); ``weights`` skips biases and normalisation scales / shifts (every parameter with fewer
 than 2 dimensions), the reading common in weight-decay practice.
+
+The control term (``control``, :data:`CONTROL_LOSSES`): ``mse`` is eq. 3's MSE over steer, throttle
+and brake. ``bce_pedals`` keeps the steer's squared error and puts a soft-target binary cross-entropy
+on the throttle and brake, halved so that its gradient equals the MSE's at an output of 1/2. The
+pedals come out of a sigmoid, and through a sigmoid the MSE's gradient is 2(p - y)p(1 - p): it vanishes
+where the head is sure, so a hard brake the head misses at p = 0.02 pulls 1/50 as hard as under the
+cross-entropy, whose gradient is p - y. Both are minimised by the conditional mean; they differ in
+how well the rare hard brakes (0.18 % of the expert's frames) get fitted (measured with exact labels:
+``experiments/traffic_levers``, the pedal-loss probe). ``train/control`` stays the MSE either way.
 """
 
 from __future__ import annotations
@@ -36,6 +45,10 @@ PAPER_ALPHA, PAPER_BETA, PAPER_GAMMA = 0.1, 0.2, 1e-5
 PRESENCE = 0.1
 #: Which parameters the L2 term squares (``LossWeights.l2``).
 L2_MODES: tuple[str, ...] = ("all", "weights")
+#: The control term's form (``LossWeights.control``; see the module docstring).
+CONTROL_LOSSES: tuple[str, ...] = ("mse", "bce_pedals")
+#: Below / above these a pedal's logit is not recovered from its sigmoid output (fp32 limits).
+_P_MIN, _P_MAX = 1e-30, 1.0 - 1e-7
 
 
 @dataclass(frozen=True)
@@ -49,6 +62,7 @@ class LossWeights:
         presence: presence BCE weight (used when the network has presence heads).
         speed: speed-prediction MSE weight; > 0 builds the speed head (see ``mtlfd.models.mtlfd``).
         l2: which parameters the L2 term squares, one of :data:`L2_MODES`.
+        control: the control term's form, one of :data:`CONTROL_LOSSES`.
     """
 
     alpha: float = PAPER_ALPHA
@@ -57,13 +71,16 @@ class LossWeights:
     presence: float = 0.0
     speed: float = 0.0
     l2: str = "all"
+    control: str = "mse"
 
     def __post_init__(self) -> None:
         for key, value in asdict(self).items():
-            if key != "l2" and not value >= 0:  # also rejects NaN
+            if key not in ("l2", "control") and not value >= 0:  # also rejects NaN
                 raise ValueError(f"loss weight {key}={value} must be >= 0")
         if self.l2 not in L2_MODES:
             raise ValueError(f"aux.l2={self.l2!r} is not one of {', '.join(L2_MODES)}")
+        if self.control not in CONTROL_LOSSES:
+            raise ValueError(f"aux.control={self.control!r} is not one of {', '.join(CONTROL_LOSSES)}")
 
 
 @AUX_PRESETS.register("full")
@@ -74,15 +91,18 @@ def full(
     presence: float = PRESENCE,
     speed: float = 0.0,
     l2: str = "all",
+    control: str = "mse",
 ) -> LossWeights:
     """Both auxiliary tasks, the paper's MT-LfD weights, and the presence heads."""
-    return LossWeights(alpha, beta, gamma, presence, speed, l2)
+    return LossWeights(alpha, beta, gamma, presence, speed, l2, control)
 
 
 @AUX_PRESETS.register("none")
-def none(gamma: float = PAPER_GAMMA, speed: float = 0.0, l2: str = "all") -> LossWeights:
+def none(
+    gamma: float = PAPER_GAMMA, speed: float = 0.0, l2: str = "all", control: str = "mse"
+) -> LossWeights:
     """No auxiliary guidance (alpha = beta = presence = 0): the paper's single-task baseline."""
-    return LossWeights(0.0, 0.0, gamma, 0.0, speed, l2)
+    return LossWeights(0.0, 0.0, gamma, 0.0, speed, l2, control)
 
 
 @AUX_PRESETS.register("affordances")
@@ -92,17 +112,19 @@ def affordances(
     presence: float = PRESENCE,
     speed: float = 0.0,
     l2: str = "all",
+    control: str = "mse",
 ) -> LossWeights:
     """Affordance (and presence) supervision only (beta = 0)."""
-    return LossWeights(alpha, 0.0, gamma, presence, speed, l2)
+    return LossWeights(alpha, 0.0, gamma, presence, speed, l2, control)
 
 
 @AUX_PRESETS.register("primitives")
 def primitives(
-    beta: float = PAPER_BETA, gamma: float = PAPER_GAMMA, speed: float = 0.0, l2: str = "all"
-) -> LossWeights:
+    beta: float = PAPER_BETA, gamma: float = PAPER_GAMMA, speed: float = 0.0, l2: str = "all",
+    control: str = "mse",
+) -> LossWeights:  # fmt: skip
     """Primitive supervision only (alpha = presence = 0)."""
-    return LossWeights(0.0, beta, gamma, 0.0, speed, l2)
+    return LossWeights(0.0, beta, gamma, 0.0, speed, l2, control)
 
 
 def build_weights(cfg: Mapping[str, Any] | str) -> LossWeights:
@@ -161,6 +183,23 @@ class _SquaredSum(torch.autograd.Function):
         return tuple(g.to(p.dtype) for g, p in zip(grads, params, strict=True))
 
 
+def control_objective(controls: torch.Tensor, target: torch.Tensor, form: str = "mse") -> torch.Tensor:
+    """The control term that is minimised, of ``form`` in :data:`CONTROL_LOSSES` (module docstring).
+
+    Args:
+        controls: (B, 3) the control head's bounded outputs (steer, throttle, brake).
+        target: (B, 3) the expert's controls.
+        form: ``mse`` or ``bce_pedals``.
+    """
+    pred = controls.float()
+    if form == "mse":
+        return F.mse_loss(pred, target)
+    # the pedals' logits, recovered from their sigmoid outputs (exact in fp32 down to p ~ 1e-38)
+    logits = torch.logit(pred[:, 1:].clamp(_P_MIN, _P_MAX))
+    bce = F.binary_cross_entropy_with_logits(logits, target[:, 1:], reduction="none")
+    return torch.cat([(pred[:, :1] - target[:, :1]) ** 2, 0.5 * bce], dim=1).mean()
+
+
 def l2_penalty(params: Iterable[torch.Tensor]) -> torch.Tensor:
     """Sum of squared parameter values (the gamma term of eq. 3), in fp32."""
     return _SquaredSum.apply(*[p for p in params if p.requires_grad])
@@ -188,7 +227,7 @@ def mtlfd_loss(
         ``primitives``, ``l2``, plus ``presence`` / ``speed`` when the network has those heads.
         Terms with weight 0 are still reported (detached) for the curves.
     """
-    control = F.mse_loss(outputs["controls"].float(), batch["controls"])
+    control = control_objective(outputs["controls"], batch["controls"])  # the MSE, reported either way
     columns = torch.ones(batch["affordances"].shape[1], dtype=torch.bool) if columns is None else columns
     columns = columns.to(batch["affordances"].device)
     valid = batch["affordance_mask"] & columns
@@ -211,6 +250,8 @@ def mtlfd_loss(
         mse = F.mse_loss(outputs["speed"].float(), batch["speed"].float() / names.SPEED_CAP_MS)
         terms["speed"] = (weights.speed, mse)
     total = control
+    if weights.control != "mse":
+        total = control_objective(outputs["controls"], batch["controls"], weights.control)
     for weight, term in terms.values():
         if weight > 0:
             total = total + weight * term
