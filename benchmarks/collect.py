@@ -41,6 +41,16 @@ SECTIONS = (
         "recipe_step.py",
     ),
     (
+        "recipe_step_bf16",
+        "The recipe's step in bf16 autocast, side by side with the commit before the changes (2 threads)",
+        "recipe_step.py",
+    ),
+    (
+        "recipe_step_s4_bf16",
+        "The stride-4 stem in bf16, side by side with the commit before the changes (2 threads)",
+        "recipe_step.py",
+    ),
+    (
         "quickstart_wall",
         "`make quickstart` before and after issue 26's changes, one after the other",
         "quickstart_wall.py",
@@ -75,7 +85,9 @@ def collect() -> str:
         "The machine was shared with other jobs while several of them ran, so absolute numbers are "
         "pessimistic; each script runs its baseline side by side, so the ratios are the figures to trust. "
         "The scripts share `benchmarks/harness.py` (arguments, interleaved timing rounds, JSON + markdown); "
-        "the studies that are not speed measurements are in `experiments/`. "
+        "the studies that are not speed measurements are in `experiments/`; what the training-speed figures "
+        "mean for the recipes (the ceiling of the fp32 step, the DAgger loop's own time, the faster step's "
+        "closed-loop pair) is in [experiments/throughput](../experiments/throughput/README.md). "
         "Regenerate this page with `python benchmarks/collect.py`.\n",
     ]
     for stem, title, script in SECTIONS:

@@ -232,6 +232,14 @@ def render(payload: dict[str, Any]) -> list[str]:
         f"{payload['train_speedup']:.2f}x training steps only. First {n} training losses, same seed: max "
         f"|difference| {payload['losses_max_abs_diff']:.3g}.",
     ]
+    rounds = zip(
+        variants["baseline"]["rounds_ms_per_step"], variants["current"]["rounds_ms_per_step"], strict=True
+    )
+    lines[-1] += (
+        " Per round, baseline / current ms per step: "
+        + ", ".join(f"{b:.1f} / {c:.1f} ({b / c:.2f}x)" for b, c in rounds)
+        + "."
+    )
     if meta.get("baseline_data", meta["data"]) != meta["data"]:
         lines[-1] += (
             f" The baseline read `{meta['baseline_data']}`, the same episodes in its own dataset schema, so "
