@@ -25,9 +25,9 @@ def test_an_unknown_revision_is_refused_in_one_sentence_before_any_run(tmp_path:
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.slow  # two short quickstarts (1 episode, 30 training steps), each scored on the tiny suite
+@pytest.mark.slow  # two short quickstarts (2 episodes, 30 training steps), each scored on the tiny suite
 def test_head_against_head_runs_both_quickstarts_and_reads_their_headlines(tmp_path: Path) -> None:
-    short = ["--episodes", "1", "--steps", "20,10", "--beta", "1.0,0.0", "--rollouts", "1"]
+    short = ["--episodes", "2", "--steps", "20,10", "--beta", "1.0,0.0", "--rollouts", "1"]
     done = _benchmark(tmp_path, "--baseline", "HEAD", "--", *short, timeout=1500)
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads((tmp_path / "quickstart_wall.json").read_text())
