@@ -40,7 +40,8 @@ def test_defaults_are_the_paper_model(hydra_ctx) -> None:
     cfg = OmegaConf.to_container(_compose(), resolve=True)
     assert cfg["model"]["encoder"]["type"] == "resnet50" and cfg["model"]["fusion"]["type"] == "attention"
     assert cfg["aux"] == {
-        "type": "full", "alpha": 0.1, "beta": 0.2, "gamma": 1e-5, "presence": 0.1, "speed": 0.0, "l2": "all"
+        "type": "full", "alpha": 0.1, "beta": 0.2, "gamma": 1e-5, "presence": 0.1, "speed": 0.0, "l2": "all",
+        "control": "mse",
     }  # fmt: skip
     assert cfg["model"]["history"] == cfg["data"]["history"] == 6
     assert cfg["optimizer"] == {
