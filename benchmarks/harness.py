@@ -21,6 +21,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -165,3 +166,11 @@ def write(
     md_path.write_text(text.rstrip("\n") + "\n")
     print(text.rstrip("\n"))
     return json_path, md_path
+
+
+def git(root: Path, *argv: str) -> str:
+    """``git -C root argv`` stripped stdout (raises on a failing command): the benchmarks that check
+    out a baseline commit into a temporary worktree."""
+    return subprocess.run(
+        ["git", "-C", str(root), *argv], capture_output=True, text=True, check=True
+    ).stdout.strip()

@@ -40,10 +40,8 @@ HEADLINE = re.compile(r"policy success (\d+)/(\d+) \(route completion ([0-9.]+)\
 
 
 def git(*argv: str) -> str:
-    """``git -C ROOT argv`` stripped stdout (raises on a failing command)."""
-    return subprocess.run(
-        ["git", "-C", str(ROOT), *argv], capture_output=True, text=True, check=True
-    ).stdout.strip()
+    """``git -C ROOT argv`` (:func:`harness.git`)."""
+    return harness.git(ROOT, *argv)
 
 
 def quickstart(tree: Path, out: Path, extra: list[str]) -> dict[str, Any]:

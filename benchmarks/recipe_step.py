@@ -119,10 +119,8 @@ def worker(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def git(*argv: str) -> str:
-    """``git -C ROOT argv`` stripped stdout (raises on a failing command)."""
-    return subprocess.run(
-        ["git", "-C", str(ROOT), *argv], capture_output=True, text=True, check=True
-    ).stdout.strip()
+    """``git -C ROOT argv`` (:func:`harness.git`)."""
+    return harness.git(ROOT, *argv)
 
 
 def fit(tree: Path, args: argparse.Namespace, out: Path, extra: list[str], data: Path) -> dict[str, Any]:
