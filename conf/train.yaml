@@ -40,6 +40,7 @@ model:
   compile: false  # torch.compile the network for training (trainer=gpu sets both; benchmarks/gpu_train.py)
   # what the control head reads (docs/training.md, "The control path"): features (the paper's diagram)
   # | predictions (only the predicted affordances, presence, primitives, speed, command) | both
+  # | split (steer on the features, throttle and brake on the predictions)
   control_input: features
   residual_width: 32  # control_input=both: width of the narrow feature residual beside the predictions
   residual_dropout: 0.5  # control_input=both: dropout on that residual

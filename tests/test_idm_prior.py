@@ -109,7 +109,7 @@ def test_the_control_head_reads_the_prior_of_its_inputs() -> None:
 @pytest.mark.parametrize(
     ("extra", "needs"),
     [
-        ({"control_input": "features"}, "control_input=predictions or both"),
+        ({"control_input": "features"}, "control_input=predictions, both or split"),
         ({"control_input": "both", "labels": "paper"}, "model.labels=stop_go"),
         ({"control_input": "predictions", "heads": {"presence": None}}, "the presence head"),
     ],

@@ -92,6 +92,35 @@ def test_both_path_adds_a_narrow_feature_residual() -> None:
     assert _encoder_grad(net, net(frames, speed, command, aux_override=override)) > 0.0
 
 
+def test_split_path_steers_on_features_and_brakes_on_predictions() -> None:
+    """control_input=split: under a full override the pedals no longer depend on the frames, the steer
+    still does; with aux_detach the pedal loss reaches neither the encoder nor the auxiliary heads,
+    and the steer loss still trains the encoder."""
+    torch.manual_seed(0)
+    net = build_network(_cfg(control_input="split", aux_detach=True)).eval()
+    assert net.control_head.net[0].in_features == net.fusion.control_dim
+    assert net.pedal_head.net[0].in_features == 2 * N_AFF + N_PRIM + 1 + len(names.COMMANDS)
+    frames, speed, command = _inputs()
+    override = _override()
+    a = net(frames, speed, command, aux_override=override)["controls"]
+    b = net(torch.rand_like(frames), speed, command, aux_override=override)["controls"]
+    torch.testing.assert_close(a[:, 1:], b[:, 1:])
+    assert not torch.allclose(a[:, :1], b[:, :1])
+
+    def grads(column: int) -> tuple[float, float]:
+        net.zero_grad()
+        net(frames, speed, command)["controls"][:, column].sum().backward()
+        total = [
+            float(sum(p.grad.abs().sum() for p in part.parameters() if p.grad is not None))
+            for part in (net.encoder, net.affordance_head)
+        ]
+        return total[0], total[1]
+
+    assert grads(names.CONTROLS.index("brake")) == (0.0, 0.0)
+    assert grads(names.CONTROLS.index("throttle")) == (0.0, 0.0)
+    assert grads(names.CONTROLS.index("steer"))[0] > 0.0
+
+
 def test_aux_detach_stops_the_control_gradient_at_the_predictions() -> None:
     torch.manual_seed(0)
     for detach, reaches in ((False, True), (True, False)):
@@ -116,7 +145,10 @@ def test_override_rows_replace_only_those_samples() -> None:
 @pytest.mark.parametrize(
     ("extra", "match"),
     [
-        ({"control_input": "labels"}, "control_input='labels' is not one of features, predictions, both"),
+        (
+            {"control_input": "labels"},
+            "control_input='labels' is not one of features, predictions, both, split",
+        ),
         ({"residual_width": 0}, "residual_width must be >= 1"),
         ({"teacher_forcing": 1.5}, "teacher_forcing is a probability"),
         ({"residual_dropout": -0.1}, "residual_dropout is a probability"),
@@ -128,7 +160,13 @@ def test_bad_control_path_settings_are_one_sentence(extra: dict, match: str) -> 
 
 
 @pytest.mark.parametrize(
-    "extra", [{"control_input": "predictions"}, {"control_input": "both"}, {"teacher_forcing": 0.5}]
+    "extra",
+    [
+        {"control_input": "predictions"},
+        {"control_input": "both"},
+        {"control_input": "split"},
+        {"teacher_forcing": 0.5},
+    ],
 )
 def test_reading_predictions_that_nothing_trains_is_refused(extra: dict) -> None:
     with pytest.raises(ValueError, match="the aux preset trains none of them"):
@@ -187,13 +225,16 @@ def _empty_road_batch(n: int, with_lead: bool, seed: int) -> dict[str, torch.Ten
     return batch
 
 
-def test_a_phantom_lead_makes_the_predictions_policy_brake(tmp_path) -> None:
-    """Trained with teacher forcing on scenes with and without a standing car ahead, the predictions
-    policy brakes (> 0.5) on an empty road when a lead at 8 m, 0 m/s is injected into its predictions,
-    and drives on without it."""
+@pytest.mark.parametrize(
+    "path", [{"control_input": "predictions"}, {"control_input": "split", "aux_detach": True}]
+)
+def test_a_phantom_lead_makes_the_predictions_policy_brake(path: dict) -> None:
+    """Trained with teacher forcing on scenes with and without a standing car ahead, a policy whose
+    pedals read the predictions brakes (> 0.5) on an empty road when a lead at 8 m, 0 m/s is injected
+    into its predictions, and drives on without it."""
     pl.seed_everything(0)
     module = MTLfDModule(
-        _cfg(control_input="predictions", teacher_forcing=1.0),
+        _cfg(teacher_forcing=1.0, **path),
         {"type": "full"},
         {"_target_": "torch.optim.Adam", "lr": 3e-3},
     )

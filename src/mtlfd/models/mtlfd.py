@@ -16,8 +16,13 @@ What the control head reads (``model.control_input``, :data:`CONTROL_INPUTS`):
 * ``both``: the predictions plus a narrow (``residual_width``), dropout-heavy (``residual_dropout``)
   projection of the observation feature, for what the labels do not describe (e.g. the lane's
   curvature for steering).
+* ``split``: a longitudinal path of its own. The steer comes from the control head on ``features``;
+  throttle and brake from a second head of the same config (``pedal_head``, its steer output unused)
+  that reads only the predictions, as ``predictions`` does. With ``aux_detach`` the pedal loss then
+  reaches neither the auxiliary heads nor the shared trunk, so a change to how the car brakes cannot
+  cost its steering (measured: the pedal levers that worked offline lost the road closed loop).
 
-``idm_prior`` (with ``predictions`` or ``both``, the ``stop_go`` labels and the presence head) adds
+``idm_prior`` (with ``predictions``, ``both`` or ``split``, the ``stop_go`` labels and the presence head) adds
 one more control input: the brake the expert's car-following rule asks for on the predicted lead
 vehicle or red stop line (:func:`mtlfd.models.idm_prior.idm_prior_brake`).
 
@@ -66,7 +71,7 @@ DEFAULT_HEADS: dict[str, dict[str, Any]] = {
 #: Every head a model config may name (``presence`` and ``speed`` optional).
 HEAD_NAMES: tuple[str, ...] = ("affordances", "presence", "primitives", "controls", "speed")
 #: What the control head may read (``model.control_input``; see the module docstring).
-CONTROL_INPUTS: tuple[str, ...] = ("features", "predictions", "both")
+CONTROL_INPUTS: tuple[str, ...] = ("features", "predictions", "both", "split")
 #: Defaults of the ``both`` control input's feature residual: width and dropout.
 RESIDUAL_WIDTH, RESIDUAL_DROPOUT = 32, 0.5
 #: Keys of ``aux_override`` (see :meth:`MTLfDNet.forward`).
@@ -92,8 +97,10 @@ class MTLfDNet(nn.Module):
         labels: the affordances the model is trained on and the control path reads (a
             ``names.LABEL_SETS`` key); the others are zeroed on their way to the control path.
         aux_speed_input: the auxiliary heads read the scaled ego speed beside the observation feature.
-        idm_prior: the control head also reads :func:`~mtlfd.models.idm_prior.idm_prior_brake` of the
-            predictions (needs ``control_input`` other than ``features`` and the presence head).
+        idm_prior: the control head (``split``: the pedal head) also reads
+            :func:`~mtlfd.models.idm_prior.idm_prior_brake` of the predictions (needs ``control_input``
+            other than ``features`` and the presence head).
+        pedal_head: ``split``'s throttle-and-brake head on the predictions, else ``None``.
     """
 
     def __init__(
@@ -109,6 +116,7 @@ class MTLfDNet(nn.Module):
         labels: str = "paper",
         aux_speed_input: bool = False,
         idm_prior: bool = False,
+        pedal_head: nn.Module | None = None,
     ) -> None:
         super().__init__()
         if control_input not in CONTROL_INPUTS:
@@ -117,12 +125,17 @@ class MTLfDNet(nn.Module):
             )
         if (residual is not None) != (control_input == "both"):
             raise ValueError("a feature residual is used by control_input='both' and only by it")
+        if (pedal_head is not None) != (control_input == "split"):
+            raise ValueError("a pedal head is used by control_input='split' and only by it")
+        self.pedal_head = pedal_head
         self.control_input = control_input
         self.residual = residual
         self.aux_detach = aux_detach
         self.aux_speed_input = aux_speed_input
         if idm_prior and (control_input == "features" or heads.get("presence") is None):
-            raise ValueError("model.idm_prior needs control_input=predictions or both and the presence head")
+            raise ValueError(
+                "model.idm_prior needs control_input=predictions, both or split and the presence head"
+            )
         self.idm_prior = idm_prior
         self.register_buffer("label_columns", label_columns(labels), persistent=False)
         self.encoder = encoder
@@ -206,20 +219,45 @@ class MTLfDNet(nn.Module):
             out["speed"] = self.speed_head(feature).squeeze(1)
         values, presence, primitive_logits = self._aux_inputs(out, aux_override or {}, override_rows)
         query = values if presence is None else torch.cat([values * presence, presence], dim=1)
-        if self.control_input == "features":
+        aux_attention: dict[str, torch.Tensor] = {}
+        if self.control_input in ("features", "split"):
             control_in, aux_attention = self.fusion.auxiliary(obs, query, primitive_logits, **extra)
         else:
-            aux_attention = {}
-            one_hot = nn.functional.one_hot(command.long(), len(names.COMMANDS)).to(query.dtype)
-            parts = [query, torch.sigmoid(primitive_logits), scaled_speed.to(query.dtype), one_hot]
-            if self.residual is not None:
-                parts.append(self.residual(obs))
-            if self.idm_prior:
-                parts.append(idm_prior_brake(values, presence, speed).to(query.dtype))
-            control_in = torch.cat(parts, dim=1)
+            residual = None if self.residual is None else self.residual(obs)
+            control_in = self._prediction_input(
+                query, primitive_logits, scaled_speed, command, speed, values, presence, residual
+            )
         out["controls"] = self.control_head(control_in)
+        if self.pedal_head is not None:
+            pedal_in = self._prediction_input(
+                query, primitive_logits, scaled_speed, command, speed, values, presence
+            )
+            pedals = self.pedal_head(pedal_in)[:, 1:]
+            out["controls"] = torch.cat([out["controls"][:, :1], pedals.to(out["controls"].dtype)], dim=1)
         out["attention"] = {**obs_attention, **aux_attention}
         return out
+
+    def _prediction_input(
+        self,
+        query: torch.Tensor,
+        primitive_logits: torch.Tensor,
+        scaled_speed: torch.Tensor,
+        command: torch.Tensor,
+        speed: torch.Tensor,
+        values: torch.Tensor,
+        presence: torch.Tensor | None,
+        residual: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """What a head on the predictions reads: the affordance query, the primitive probabilities, the
+        scaled speed, the one-hot command, ``both``'s feature residual and, with ``idm_prior``, the prior
+        brake (in that order, the one saved checkpoints were trained with)."""
+        one_hot = nn.functional.one_hot(command.long(), len(names.COMMANDS)).to(query.dtype)
+        parts = [query, torch.sigmoid(primitive_logits), scaled_speed.to(query.dtype), one_hot]
+        if residual is not None:
+            parts.append(residual)
+        if self.idm_prior:
+            parts.append(idm_prior_brake(values, presence, speed).to(query.dtype))
+        return torch.cat(parts, dim=1)
 
     def _aux_inputs(
         self,
@@ -342,7 +380,7 @@ def _check_idm_prior(cfg: Mapping[str, Any], control_input: str) -> None:
     """``model.idm_prior`` reads predicted affordances through the presence head, from the stop-go set."""
     problems = []
     if control_input == "features":
-        problems.append("control_input=predictions or both (it is features)")
+        problems.append("control_input=predictions, both or split (it is features)")
     if "presence" not in _active_heads(cfg):
         problems.append("the presence head (model.heads.presence is null)")
     labels = cfg.get("labels", "paper")
@@ -394,21 +432,21 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         residual = nn.Sequential(nn.Linear(fusion.obs_dim, width), nn.ReLU(), nn.Dropout(dropout))
     aux_speed_input = bool(cfg.get("aux_speed_input", False))
     aux_in = fusion.obs_dim + int(aux_speed_input)
+    prediction_width = _prediction_width("presence" in heads_cfg) + int(bool(cfg.get("idm_prior", False)))
     sizes = {
         "affordances": (aux_in, n_aff),
         "presence": (aux_in, n_aff),
         "primitives": (aux_in, len(names.PRIMITIVES)),
-        "controls": (
-            _control_width(control_input, fusion, "presence" in heads_cfg, residual)
-            + int(bool(cfg.get("idm_prior", False))),
-            len(names.CONTROLS),
-        ),
+        "controls": (_control_width(control_input, fusion, prediction_width, residual), len(names.CONTROLS)),
         "speed": (feature_dim, 1),
     }
     heads = {
         name: HEADS.build(head, in_dim=sizes[name][0], out_dim=sizes[name][1])
         for name, head in heads_cfg.items()
     }
+    pedal_head = None
+    if control_input == "split":
+        pedal_head = HEADS.build(heads_cfg["controls"], in_dim=prediction_width, out_dim=len(names.CONTROLS))
     return MTLfDNet(
         encoder,
         fusion,
@@ -421,18 +459,25 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         labels=cfg.get("labels", "paper"),
         aux_speed_input=aux_speed_input,
         idm_prior=bool(cfg.get("idm_prior", False)),
+        pedal_head=pedal_head,
     )
 
 
-def _control_width(control_input: str, fusion: nn.Module, presence: bool, residual: nn.Module | None) -> int:
-    """The control head's input width: the fusion's ``control_dim`` for ``features``; else the
-    predictions (affordances, x2 with presence; primitives), the speed and the one-hot command, plus
-    the residual's width for ``both``."""
-    if control_input == "features":
-        return int(fusion.control_dim)
+def _prediction_width(presence: bool) -> int:
+    """Width of :meth:`MTLfDNet._prediction_input` without the prior: the affordances (x2 with
+    presence), the primitives, the speed and the one-hot command."""
     n_aff = len(names.AFFORDANCES) * (2 if presence else 1)
-    width = n_aff + len(names.PRIMITIVES) + 1 + len(names.COMMANDS)
-    return width + (residual[0].out_features if residual is not None else 0)
+    return n_aff + len(names.PRIMITIVES) + 1 + len(names.COMMANDS)
+
+
+def _control_width(
+    control_input: str, fusion: nn.Module, prediction_width: int, residual: nn.Module | None
+) -> int:
+    """The control head's input width: the fusion's ``control_dim`` for ``features`` and ``split``;
+    else ``prediction_width``, plus the residual's width for ``both``."""
+    if control_input in ("features", "split"):
+        return int(fusion.control_dim)
+    return prediction_width + (residual[0].out_features if residual is not None else 0)
 
 
 def count_parameters(net: nn.Module) -> dict[str, int]:
