@@ -37,9 +37,16 @@ FAST = {("small_cnn", "attention", "onnx"), ("small_cnn", "attention", "torchscr
 HEADS = {**DEFAULT_HEADS, "speed": {"type": "mlp", "hidden": [32]}}
 
 
-def model_config(encoder: str = "small_cnn", fusion: str = "attention") -> dict:
+def model_config(encoder: str = "small_cnn", fusion: str = "attention", **extra) -> dict:
     enc = {"type": encoder, "channels": [8, 8, 16, 16, 16]} if encoder == "small_cnn" else {"type": encoder}
-    return {"history": T, "encoder": enc, "fusion": {"type": fusion}, "feature_dim": 64, "heads": HEADS}
+    return {
+        "history": T,
+        "encoder": enc,
+        "fusion": {"type": fusion},
+        "feature_dim": 64,
+        "heads": HEADS,
+        **extra,
+    }
 
 
 def _valid(encoder: str, fusion: str) -> bool:
@@ -60,10 +67,11 @@ CASES = [
 ]
 
 
-def make_checkpoint(path: Path, encoder: str = "small_cnn", fusion: str = "attention") -> Path:
-    """A checkpoint written by Lightning for a freshly initialised network with the test camera."""
+def make_checkpoint(path: Path, encoder: str = "small_cnn", fusion: str = "attention", **extra) -> Path:
+    """A checkpoint written by Lightning for a freshly initialised network with the test camera
+    (``extra``: more model config, e.g. the control path)."""
     torch.manual_seed(0)
-    model = model_config(encoder, fusion)
+    model = model_config(encoder, fusion, **extra)
     spec = {"history": T, "height": H, "width": W, "camera": {"type": "front_camera", "fov_deg": 100.0}}
     module = MTLfDModule(model=model, loss={"type": "full", "speed": 0.05}, data_spec=spec)
     trainer = pl.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False)
@@ -90,17 +98,22 @@ def recorded_windows(tmp_path_factory: pytest.TempPathFactory) -> dict[str, torc
     return train.__getitems__(np.linspace(0, len(train) - 1, 16).astype(int).tolist())
 
 
+def _export_and_run(ckpt: Path, fmt: str, windows: dict, tmp_path: Path) -> tuple[dict, dict]:
+    """The export's outputs and the checkpoint's network's, on the same recorded windows."""
+    exported = ExportedModel(export_checkpoint(ckpt, tmp_path / "export", fmt))
+    net = Policy.from_checkpoint(ckpt).net
+    frames, speed, command = (windows[k] for k in ("frames", "speed", "command"))
+    with torch.no_grad():
+        expected = net(frames.permute(0, 1, 4, 2, 3).float() / 255, speed, command)
+    return exported.run(frames.numpy(), speed.numpy(), command.numpy()), expected
+
+
 @pytest.mark.parametrize(("encoder", "fusion", "fmt"), CASES)
 def test_export_matches_the_checkpoint_on_recorded_windows(
     encoder: str, fusion: str, fmt: str, recorded_windows: dict, tmp_path: Path
 ) -> None:
     ckpt = make_checkpoint(tmp_path / "model.ckpt", encoder, fusion)
-    exported = ExportedModel(export_checkpoint(ckpt, tmp_path / "export", fmt))
-    net = Policy.from_checkpoint(ckpt).net
-    frames, speed, command = (recorded_windows[k] for k in ("frames", "speed", "command"))
-    with torch.no_grad():
-        expected = net(frames.permute(0, 1, 4, 2, 3).float() / 255, speed, command)
-    got = exported.run(frames.numpy(), speed.numpy(), command.numpy())
+    got, expected = _export_and_run(ckpt, fmt, recorded_windows, tmp_path)
     assert got["controls"].shape == (16, 3)
     np.testing.assert_allclose(got["controls"], expected["controls"].numpy(), atol=PARITY_TOL, rtol=0)
     # every output of the network is a named output: auxiliary heads and each attention stage
@@ -108,6 +121,15 @@ def test_export_matches_the_checkpoint_on_recorded_windows(
     assert sorted(got) == sorted(flat) and {"presence_logits", "predicted_speed"} <= set(got)
     for key, value in flat.items():
         np.testing.assert_allclose(got[key], value.numpy(), atol=1e-3, rtol=1e-4, err_msg=key)
+
+
+@pytest.mark.parametrize("control_input", ["predictions", "both", "split"])
+def test_every_control_path_exports_with_parity(
+    control_input: str, recorded_windows: dict, tmp_path: Path
+) -> None:
+    ckpt = make_checkpoint(tmp_path / "model.ckpt", control_input=control_input)
+    got, expected = _export_and_run(ckpt, "onnx", recorded_windows, tmp_path)
+    np.testing.assert_allclose(got["controls"], expected["controls"].numpy(), atol=PARITY_TOL, rtol=0)
 
 
 @pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
