@@ -10,9 +10,11 @@ Importing the package registers its gymnasium ids (``mtlfd/Town-v0``, ``mtlfd/To
     env = gym.make("mtlfd/Town-v0")
 
 The registration uses a string entry point: neither highway-env nor torch is imported here, and
-no plugin is loaded (each command loads plugins in its ``main()``).
+no plugin is loaded (each command loads plugins in its ``main()``). The package's sources are
+fingerprinted here (:mod:`mtlfd.sources`), so a long job's workers refuse to run another version.
 """
 
+from mtlfd import sources  # noqa: F401  (fingerprints the sources at import)
 from mtlfd.sim.registration import register_envs
 
 __version__ = "0.1.0"

@@ -39,6 +39,7 @@ USER_ERROR_TYPES: tuple[tuple[str, str], ...] = (
     ("mtlfd.eval.policy", "CheckpointError"),
     ("mtlfd.eval.report", "ReportError"),
     ("mtlfd.training.callbacks", "NonFiniteError"),
+    ("mtlfd.sources", "SourcesChangedError"),
 )
 
 

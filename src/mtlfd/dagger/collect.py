@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from mtlfd import sources
 from mtlfd.data import store
 
 #: Episode indices of iteration k start at k * INDEX_STRIDE (iteration 0 keeps the demonstrations').
@@ -337,6 +338,7 @@ def _pool(
     workers: int,
 ) -> Iterator[int]:
     """Runs the rollouts in ``workers`` forkserver processes (torch imported once, as in evaluation)."""
+    sources.check_unchanged()
     context = get_context("forkserver")
     context.set_forkserver_preload(["mtlfd.eval.policy", "mtlfd.sim.rollout"])
     with ProcessPoolExecutor(

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from mtlfd import sources
 from mtlfd.data import store
 from mtlfd.data.annotators import build_annotators
 from mtlfd.data.schema import ARRAYS
@@ -224,6 +225,7 @@ class _Run:
         A frame target may overshoot by up to ``workers - 1`` episodes: those already running when
         the target is reached are finished and kept.
         """
+        sources.check_unchanged()
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(self.plan.workers, mp_context=context, initializer=_init_worker) as pool:
             running: set[Future] = set()

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from mtlfd import sources
 from mtlfd.eval import simlink
 from mtlfd.eval.metrics import EpisodeMetrics, aggregate, episode_row, format_interval
 from mtlfd.eval.suites import BENCHMARK_VERSION, EpisodeSpec, Suite, timeout_s
@@ -200,6 +201,7 @@ def _context() -> Any:
     reliably. Not spawn: every worker would import torch + torchvision again (~10 s each on a loaded
     2-core machine); the fork server imports them once and forks clean workers from itself.
     """
+    sources.check_unchanged()
     context = get_context("forkserver")
     context.set_forkserver_preload(["mtlfd.eval.policy", "mtlfd.eval.simlink", "mtlfd.sim.env"])
     return context
