@@ -106,6 +106,9 @@ def test_split_path_steers_on_features_and_brakes_on_predictions() -> None:
     b = net(torch.rand_like(frames), speed, command, aux_override=override)["controls"]
     torch.testing.assert_close(a[:, 1:], b[:, 1:])
     assert not torch.allclose(a[:, :1], b[:, :1])
+    plain = net(frames, speed, command)["controls"]  # the override reaches the pedals, not the steer
+    torch.testing.assert_close(a[:, :1], plain[:, :1])
+    assert not torch.allclose(a[:, 1:], plain[:, 1:])
 
     def grads(column: int) -> tuple[float, float]:
         net.zero_grad()

@@ -21,6 +21,8 @@ What the control head reads (``model.control_input``, :data:`CONTROL_INPUTS`):
   that reads only the predictions, as ``predictions`` does. With ``aux_detach`` the pedal loss then
   reaches neither the auxiliary heads nor the shared trunk, so a change to how the car brakes cannot
   cost its steering (measured: the pedal levers that worked offline lost the road closed loop).
+  Overrides (teacher forcing, interventions) reach only the pedal head: the steer path always reads
+  the network's own predictions, so it is trained on what it reads when it drives.
 
 ``idm_prior`` (with ``predictions``, ``both`` or ``split``, the ``stop_go`` labels and the presence head) adds
 one more control input: the brake the expert's car-following rule asks for on the predicted lead
@@ -220,8 +222,16 @@ class MTLfDNet(nn.Module):
         values, presence, primitive_logits = self._aux_inputs(out, aux_override or {}, override_rows)
         query = values if presence is None else torch.cat([values * presence, presence], dim=1)
         aux_attention: dict[str, torch.Tensor] = {}
-        if self.control_input in ("features", "split"):
+        if self.control_input == "features":
             control_in, aux_attention = self.fusion.auxiliary(obs, query, primitive_logits, **extra)
+        elif self.control_input == "split":  # the steer path reads the own predictions, as when driving
+            own_values, own_presence, own_logits = self._aux_inputs(out, {}, None)
+            own_query = (
+                own_values
+                if own_presence is None
+                else torch.cat([own_values * own_presence, own_presence], 1)
+            )
+            control_in, aux_attention = self.fusion.auxiliary(obs, own_query, own_logits, **extra)
         else:
             residual = None if self.residual is None else self.residual(obs)
             control_in = self._prediction_input(
