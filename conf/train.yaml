@@ -48,6 +48,9 @@ model:
   # control_input=predictions|both: the control head also reads the brake the expert's IDM asks for on
   # the predicted lead / red stop line (mtlfd.models.idm_prior; experiments/brake_causes)
   idm_prior: false
+  # the heads on the predictions (predictions, both, the split pedals) read the primitive probabilities
+  # too; false: the scene's affordances only (the primitives are the expert's decisions, not the scene)
+  control_primitives: true
   teacher_forcing: 0.0  # share of training samples whose control path reads noisy labels instead
   labels: stop_go  # affordances trained and read by the controls: paper (Table 1's 13) | stop_go (+ 9)
   aux_speed_input: true  # the auxiliary heads read the ego speed beside the observation feature

@@ -124,6 +124,20 @@ def test_split_path_steers_on_features_and_brakes_on_predictions() -> None:
     assert grads(names.CONTROLS.index("steer"))[0] > 0.0
 
 
+def test_without_control_primitives_the_pedals_read_the_scene_only() -> None:
+    """control_primitives=false: the pedal head is narrower by the 8 primitives, and overriding the
+    primitives alone no longer moves the pedals (it still moves them with the default)."""
+    torch.manual_seed(0)
+    frames, speed, command = _inputs()
+    primitives_only = {"primitives": _override()["primitives"]}
+    for reads, width in ((True, 2 * N_AFF + N_PRIM + 1 + len(names.COMMANDS)), (False, 2 * N_AFF + 1 + 4)):
+        net = build_network(_cfg(control_input="split", control_primitives=reads)).eval()
+        assert net.pedal_head.net[0].in_features == width
+        plain = net(frames, speed, command)["controls"][:, 1:]
+        told = net(frames, speed, command, aux_override=primitives_only)["controls"][:, 1:]
+        assert torch.allclose(plain, told) != reads
+
+
 def test_aux_detach_stops_the_control_gradient_at_the_predictions() -> None:
     torch.manual_seed(0)
     for detach, reaches in ((False, True), (True, False)):

@@ -20,6 +20,9 @@ camera, frames it never saw, it is the generalisation.
     python experiments/traffic_levers/go_probe.py --run outputs/traffic_levers/runs/focus/seed0 \\
         --data outputs/traffic_levers/runs/focus/seed0/data outputs/traffic_levers/runs/focus/seed1/data
 
+``--intervention gt`` feeds the control path the labels instead of the network's own predictions
+(``mtlfd-evaluate intervention=``): where the policy then goes, its own perception held it.
+
 Writes ``results/go_probe.{json,md}`` (``--out`` to change).
 """
 
@@ -36,6 +39,7 @@ import torch
 
 from mtlfd.data.datamodule import frames_to_float
 from mtlfd.data.windows import load_windows
+from mtlfd.eval.intervention import INTERVENTIONS, aux_override
 from mtlfd.eval.policy import Policy
 from mtlfd.names import AFFORDANCES, BRAKE, THROTTLE
 from mtlfd.sim.affordances import AT_LINE_M, STOP_SPEED_MS
@@ -84,12 +88,19 @@ def sample_groups(dataset: Any, windows: int, seed: int) -> dict[str, tuple[np.n
 
 
 @torch.inference_mode()
-def policy_controls(policy: Policy, dataset: Any, indices: np.ndarray, batch: int = 64) -> np.ndarray:
-    """(N, 3) controls of the policy's network on windows ``indices``."""
+def policy_controls(
+    policy: Policy, dataset: Any, indices: np.ndarray, intervention: str = "none", batch: int = 64
+) -> np.ndarray:
+    """(N, 3) controls of the policy's network on windows ``indices``, its control path fed
+    ``intervention`` (:data:`mtlfd.eval.intervention.INTERVENTIONS`; ``none``: its own predictions)."""
+    generator = torch.Generator().manual_seed(0)
     parts = [np.zeros((0, 3), np.float32)]
     for start in range(0, len(indices), batch):
         items = dataset.__getitems__([int(i) for i in indices[start : start + batch]])
-        out = policy.net(frames_to_float(items["frames"]), items["speed"], items["command"])
+        override = aux_override(items, intervention, generator)
+        out = policy.net(
+            frames_to_float(items["frames"]), items["speed"], items["command"], aux_override=override
+        )
         parts.append(out["controls"].float().numpy())
     return np.concatenate(parts)
 
@@ -109,8 +120,10 @@ def group_row(policy: np.ndarray, expert: np.ndarray, in_group: int) -> dict[str
     }
 
 
-def run(run_dir: Path, data: Sequence[Path], windows: int, seed: int) -> dict[str, Any]:
-    """The run's policy on every aggregate of ``data``, per group."""
+def run(
+    run_dir: Path, data: Sequence[Path], windows: int, seed: int, intervention: str = "none"
+) -> dict[str, Any]:
+    """The run's policy on every aggregate of ``data``, per group, fed ``intervention``."""
     policy = Policy.from_checkpoint(run_dir / "policy.ckpt")
     rows = []
     for path in data:
@@ -119,15 +132,17 @@ def run(run_dir: Path, data: Sequence[Path], windows: int, seed: int) -> dict[st
         row: dict[str, Any] = {"data": str(path), "frames": len(dataset.labels["speed"])}
         for name, (indices, in_group) in groups.items():
             expert = dataset.labels["controls"][dataset.ends[indices]]
-            row[name] = group_row(policy_controls(policy, dataset, indices), expert, in_group)
+            controls = policy_controls(policy, dataset, indices, intervention)
+            row[name] = group_row(controls, expert, in_group)
         rows.append(row)
-    return {"run": str(run_dir), "windows": windows, "seed": seed, "rows": rows}
+    return {"run": str(run_dir), "windows": windows, "seed": seed, "intervention": intervention, "rows": rows}
 
 
 def markdown(results: Mapping[str, Any]) -> str:
     """One line per (aggregate, group)."""
     lines = [
-        f"Policy `{results['run']}`; up to {results['windows']} windows per group, seed {results['seed']}. "
+        f"Policy `{results['run']}`, fed `{results.get('intervention', 'none')}`; up to {results['windows']} "
+        f"windows per group, seed {results['seed']}. "
         "`goes`: the share of windows with more throttle than brake.",
         "",
         "| aggregate | group | in aggregate | sampled | policy goes | policy throttle / brake "
@@ -160,11 +175,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, default=HERE / "results" / "go_probe")
+    parser.add_argument(
+        "--intervention", default="none", choices=INTERVENTIONS, help="what the control path is fed"
+    )
     args = parser.parse_args(argv)
     if not (args.run / "policy.ckpt").is_file():
         parser.error(f"{args.run / 'policy.ckpt'} does not exist; --run takes a finished mtlfd-dagger run")
     torch.set_num_threads(args.threads)
-    results = run(args.run, args.data, args.windows, args.seed)
+    results = run(args.run, args.data, args.windows, args.seed, args.intervention)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
     args.out.with_suffix(".md").write_text(markdown(results))

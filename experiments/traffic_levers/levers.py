@@ -63,6 +63,8 @@ LEVERS: dict[str, tuple[str, ...]] = {
     "both": ("model.control_input=both", "model.teacher_forcing=0.5"),
     # a longitudinal path of its own: steer on the features, pedals on the detached predictions
     "split": ("model.control_input=split", "model.aux_detach=true", "model.teacher_forcing=0.5"),
+    # the heads on the predictions read the scene's affordances only, not the predicted primitives
+    "scene": ("model.control_primitives=false",),
     # the stride-4 stem (issue 26's encoder table)
     "s4": ("encoder=small_cnn_s4",),
     # bf16 autocast in training (issue 26: 1.29-1.41x the fp32 step); weights and optimizer stay fp32

@@ -28,6 +28,13 @@ What the control head reads (``model.control_input``, :data:`CONTROL_INPUTS`):
 one more control input: the brake the expert's car-following rule asks for on the predicted lead
 vehicle or red stop line (:func:`mtlfd.models.idm_prior.idm_prior_brake`).
 
+``control_primitives`` (default true): the heads on the predictions (``predictions``, ``both``, the
+``split`` pedals) read the primitive probabilities too. The primitives are the expert's own
+decisions (``speed_up``, ``halt``), not the scene: a head that reads them can copy a predicted
+decision and ignore the lights and the lead (measured on ``split``: fed the true primitives alone, it
+goes at a green line on 0.83 of unseen windows against its own 0.58; fed the true lights, stop line,
+lead, junction or pedestrians, 0.58 each). With false, the pedals must be a function of the scene.
+
 ``labels`` picks the affordances the model is trained on (``names.LABEL_SETS``: ``paper`` = the
 paper's 13, ``stop_go`` = those and the stop-and-go labels): every affordance is predicted, but only
 the chosen ones are supervised and reach the control path. ``aux_speed_input`` feeds the ego speed
@@ -103,6 +110,7 @@ class MTLfDNet(nn.Module):
             :func:`~mtlfd.models.idm_prior.idm_prior_brake` of the predictions (needs ``control_input``
             other than ``features`` and the presence head).
         pedal_head: ``split``'s throttle-and-brake head on the predictions, else ``None``.
+        control_primitives: the heads on the predictions read the primitive probabilities too.
     """
 
     def __init__(
@@ -119,6 +127,7 @@ class MTLfDNet(nn.Module):
         aux_speed_input: bool = False,
         idm_prior: bool = False,
         pedal_head: nn.Module | None = None,
+        control_primitives: bool = True,
     ) -> None:
         super().__init__()
         if control_input not in CONTROL_INPUTS:
@@ -139,6 +148,7 @@ class MTLfDNet(nn.Module):
                 "model.idm_prior needs control_input=predictions, both or split and the presence head"
             )
         self.idm_prior = idm_prior
+        self.control_primitives = control_primitives
         self.register_buffer("label_columns", label_columns(labels), persistent=False)
         self.encoder = encoder
         self.project = nn.Sequential(nn.Linear(encoder.out_dim, feature_dim), nn.ReLU(inplace=True))
@@ -260,9 +270,11 @@ class MTLfDNet(nn.Module):
     ) -> torch.Tensor:
         """What a head on the predictions reads: the affordance query, the primitive probabilities, the
         scaled speed, the one-hot command, ``both``'s feature residual and, with ``idm_prior``, the prior
-        brake (in that order, the one saved checkpoints were trained with)."""
+        brake (in that order, the one saved checkpoints were trained with); the primitives only with
+        ``control_primitives``."""
         one_hot = nn.functional.one_hot(command.long(), len(names.COMMANDS)).to(query.dtype)
-        parts = [query, torch.sigmoid(primitive_logits), scaled_speed.to(query.dtype), one_hot]
+        primitives = [torch.sigmoid(primitive_logits)] if self.control_primitives else []
+        parts = [query, *primitives, scaled_speed.to(query.dtype), one_hot]
         if residual is not None:
             parts.append(residual)
         if self.idm_prior:
@@ -410,7 +422,8 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
             ``feature_dim`` (default 512), ``channels_last``, the control path's ``control_input``
             (default ``features``), ``residual_width`` / ``residual_dropout`` (``both`` only) and
             ``aux_detach`` (``teacher_forcing`` is read by the LightningModule), ``labels`` (default
-            ``paper``), ``aux_speed_input`` and ``idm_prior`` (default false). A saved config without
+            ``paper``), ``aux_speed_input`` and ``idm_prior`` (default false), ``control_primitives``
+            (default true). A saved config without
             ``presence`` / ``speed`` or these keys builds the network it was trained with.
 
     Returns:
@@ -442,7 +455,10 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         residual = nn.Sequential(nn.Linear(fusion.obs_dim, width), nn.ReLU(), nn.Dropout(dropout))
     aux_speed_input = bool(cfg.get("aux_speed_input", False))
     aux_in = fusion.obs_dim + int(aux_speed_input)
-    prediction_width = _prediction_width("presence" in heads_cfg) + int(bool(cfg.get("idm_prior", False)))
+    control_primitives = bool(cfg.get("control_primitives", True))
+    prediction_width = _prediction_width("presence" in heads_cfg, control_primitives) + int(
+        bool(cfg.get("idm_prior", False))
+    )
     sizes = {
         "affordances": (aux_in, n_aff),
         "presence": (aux_in, n_aff),
@@ -470,14 +486,15 @@ def build_network(cfg: Mapping[str, Any]) -> MTLfDNet:
         aux_speed_input=aux_speed_input,
         idm_prior=bool(cfg.get("idm_prior", False)),
         pedal_head=pedal_head,
+        control_primitives=control_primitives,
     )
 
 
-def _prediction_width(presence: bool) -> int:
+def _prediction_width(presence: bool, primitives: bool = True) -> int:
     """Width of :meth:`MTLfDNet._prediction_input` without the prior: the affordances (x2 with
-    presence), the primitives, the speed and the one-hot command."""
+    presence), the primitives (with ``primitives``), the speed and the one-hot command."""
     n_aff = len(names.AFFORDANCES) * (2 if presence else 1)
-    return n_aff + len(names.PRIMITIVES) + 1 + len(names.COMMANDS)
+    return n_aff + (len(names.PRIMITIVES) if primitives else 0) + 1 + len(names.COMMANDS)
 
 
 def _control_width(
