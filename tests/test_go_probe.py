@@ -34,3 +34,30 @@ def test_standing_frames_fall_in_the_group_of_their_light_and_the_experts_decisi
     }
     row = probe.group_row(controls[[0, 3]], controls[[0, 3]], in_group=2)
     assert row["policy_goes"] == 1.0 and row["expert_brake"] == 0.0 and row["in_aggregate"] == 2
+
+
+def test_a_group_feed_takes_that_groups_labels_and_keeps_the_own_predictions_elsewhere() -> None:
+    import torch
+
+    from mtlfd.names import PRIMITIVES, affordance_scales
+
+    a, n = len(AFFORDANCES), 4
+    own = {"affordances": torch.full((n, a), 0.3), "presence_logits": torch.zeros(n, a),
+           "primitive_logits": torch.zeros(n, len(PRIMITIVES))}  # fmt: skip
+    items = {
+        "affordances": torch.tensor(affordance_scales()).repeat(n, 1),
+        "affordance_mask": torch.ones(n, a, dtype=torch.bool),
+        "primitives": torch.ones(n, len(PRIMITIVES)),
+    }
+    lights = [AFFORDANCES.index(name) for name in probe.LABEL_GROUPS["lights"]]
+    others = [i for i in range(a) if i not in lights]
+    fed = probe.feed_override(own, items, "gt:lights", torch.Generator())
+    assert torch.equal(fed["affordances"][:, lights], torch.ones(n, len(lights)))  # the labels, normalised
+    assert torch.equal(fed["affordances"][:, others], own["affordances"][:, others])
+    assert torch.equal(fed["presence"][:, others], torch.full((n, len(others)), 0.5))
+    assert torch.equal(fed["primitives"], torch.full((n, len(PRIMITIVES)), 0.5))
+    fed = probe.feed_override(own, items, "gt:primitives", torch.Generator())
+    assert torch.equal(fed["primitives"], items["primitives"]) and torch.equal(
+        fed["affordances"], own["affordances"]
+    )
+    assert probe.feed_override(own, items, "none", torch.Generator()) is None

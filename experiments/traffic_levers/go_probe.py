@@ -20,8 +20,9 @@ camera, frames it never saw, it is the generalisation.
     python experiments/traffic_levers/go_probe.py --run outputs/traffic_levers/runs/focus/seed0 \\
         --data outputs/traffic_levers/runs/focus/seed0/data outputs/traffic_levers/runs/focus/seed1/data
 
-``--intervention gt`` feeds the control path the labels instead of the network's own predictions
-(``mtlfd-evaluate intervention=``): where the policy then goes, its own perception held it.
+``--feeds none gt gt:lights ...`` also feeds the control path the labels instead of the network's own
+predictions (``mtlfd-evaluate intervention=``), all of them or one group's (``gt:<group>``,
+:data:`LABEL_GROUPS`): where the policy then goes, its own perception of that group held it.
 
 Writes ``results/go_probe.{json,md}`` (``--out`` to change).
 """
@@ -87,22 +88,62 @@ def sample_groups(dataset: Any, windows: int, seed: int) -> dict[str, tuple[np.n
     return groups
 
 
+#: ``gt:<group>`` feeds: the true labels of one group, the network's own predictions for the rest.
+LABEL_GROUPS: dict[str, tuple[str, ...]] = {
+    "lights": ("light_red", "light_yellow", "light_green", "light_arrow"),
+    "stop_line": ("stop_line_distance", "intersection_distance"),
+    "lead": ("lead_distance", "lead_speed", "lead_closing_speed", "lead_inverse_ttc", "lead_passable"),
+    "junction": ("junction_conflict_distance", "oncoming_distance", "oncoming_speed"),
+    "pedestrians": ("hazard_stop", "ped_approaching_lon", "ped_approaching_lat", "ped_departing_lon",
+                    "ped_departing_lat"),
+    "primitives": (),
+}  # fmt: skip
+FEEDS: tuple[str, ...] = (*INTERVENTIONS, *(f"gt:{group}" for group in LABEL_GROUPS))
+
+
+def feed_override(
+    out: Mapping[str, torch.Tensor], items: Mapping[str, torch.Tensor], feed: str, generator: torch.Generator
+) -> dict[str, torch.Tensor] | None:
+    """The ``aux_override`` of ``feed``: an intervention (``none``, ``gt``, ...), or ``gt:<group>`` =
+    the network's own predictions ``out`` with the labels of one :data:`LABEL_GROUPS` group."""
+    if not feed.startswith("gt:"):
+        return aux_override(items, feed, generator)
+    truth = aux_override(items, "gt", generator)
+    mixed = {
+        "affordances": out["affordances"].float().clone(),
+        "presence": torch.sigmoid(out["presence_logits"].float()),
+        "primitives": torch.sigmoid(out["primitive_logits"].float()),
+    }
+    group = feed.removeprefix("gt:")
+    if group == "primitives":
+        mixed["primitives"] = truth["primitives"]
+    columns = [AFFORDANCES.index(name) for name in LABEL_GROUPS[group]]
+    for key in ("affordances", "presence"):
+        mixed[key][:, columns] = truth[key][:, columns]
+    return mixed
+
+
 @torch.inference_mode()
 def policy_controls(
-    policy: Policy, dataset: Any, indices: np.ndarray, intervention: str = "none", batch: int = 64
-) -> np.ndarray:
-    """(N, 3) controls of the policy's network on windows ``indices``, its control path fed
-    ``intervention`` (:data:`mtlfd.eval.intervention.INTERVENTIONS`; ``none``: its own predictions)."""
+    policy: Policy, dataset: Any, indices: np.ndarray, feeds: Sequence[str] = ("none",), batch: int = 64
+) -> dict[str, np.ndarray]:
+    """Feed -> (N, 3) controls of the policy's network on windows ``indices``, its control path fed
+    each of ``feeds`` (:data:`FEEDS`; ``none``: its own predictions)."""
     generator = torch.Generator().manual_seed(0)
-    parts = [np.zeros((0, 3), np.float32)]
+    parts: dict[str, list[np.ndarray]] = {feed: [np.zeros((0, 3), np.float32)] for feed in feeds}
     for start in range(0, len(indices), batch):
         items = dataset.__getitems__([int(i) for i in indices[start : start + batch]])
-        override = aux_override(items, intervention, generator)
-        out = policy.net(
-            frames_to_float(items["frames"]), items["speed"], items["command"], aux_override=override
-        )
-        parts.append(out["controls"].float().numpy())
-    return np.concatenate(parts)
+        frames = frames_to_float(items["frames"])
+        own = policy.net(frames, items["speed"], items["command"])
+        for feed in feeds:
+            override = feed_override(own, items, feed, generator)
+            out = (
+                own
+                if override is None
+                else policy.net(frames, items["speed"], items["command"], aux_override=override)
+            )
+            parts[feed].append(out["controls"].float().numpy())
+    return {feed: np.concatenate(chunks) for feed, chunks in parts.items()}
 
 
 def group_row(policy: np.ndarray, expert: np.ndarray, in_group: int) -> dict[str, Any]:
@@ -121,9 +162,9 @@ def group_row(policy: np.ndarray, expert: np.ndarray, in_group: int) -> dict[str
 
 
 def run(
-    run_dir: Path, data: Sequence[Path], windows: int, seed: int, intervention: str = "none"
+    run_dir: Path, data: Sequence[Path], windows: int, seed: int, feeds: Sequence[str] = ("none",)
 ) -> dict[str, Any]:
-    """The run's policy on every aggregate of ``data``, per group, fed ``intervention``."""
+    """The run's policy on every aggregate of ``data``, per group and feed."""
     policy = Policy.from_checkpoint(run_dir / "policy.ckpt")
     rows = []
     for path in data:
@@ -132,34 +173,36 @@ def run(
         row: dict[str, Any] = {"data": str(path), "frames": len(dataset.labels["speed"])}
         for name, (indices, in_group) in groups.items():
             expert = dataset.labels["controls"][dataset.ends[indices]]
-            controls = policy_controls(policy, dataset, indices, intervention)
-            row[name] = group_row(controls, expert, in_group)
+            controls = policy_controls(policy, dataset, indices, feeds)
+            row[name] = {feed: group_row(c, expert, in_group) for feed, c in controls.items()}
         rows.append(row)
-    return {"run": str(run_dir), "windows": windows, "seed": seed, "intervention": intervention, "rows": rows}
+    return {"run": str(run_dir), "windows": windows, "seed": seed, "feeds": list(feeds), "rows": rows}
 
 
 def markdown(results: Mapping[str, Any]) -> str:
-    """One line per (aggregate, group)."""
+    """One line per (aggregate, group): the share of windows the policy goes on under each feed."""
+    feeds = results["feeds"]
     lines = [
-        f"Policy `{results['run']}`, fed `{results.get('intervention', 'none')}`; up to {results['windows']} "
-        f"windows per group, seed {results['seed']}. "
-        "`goes`: the share of windows with more throttle than brake.",
+        f"Policy `{results['run']}`; up to {results['windows']} windows per group, seed {results['seed']}. "
+        "Each feed's column: the share of windows with more throttle than brake, the control path fed "
+        "`none` (its own predictions), `gt` (the labels) or `gt:<group>` (the labels of one group, its "
+        "own predictions for the rest).",
         "",
-        "| aggregate | group | in aggregate | sampled | policy goes | policy throttle / brake "
+        f"| aggregate | group | in aggregate | sampled | {' | '.join(f'`{f}`' for f in feeds)} "
         "| expert throttle / brake |",
-        "|---|---|---:|---:|---:|---|---|",
+        f"|---|---|---:|---:|{'---:|' * len(feeds)}---|",
     ]
     for row in results["rows"]:
         for name in GROUPS:
-            g = row[name]
-            if not g["windows"]:
-                lines.append(f"| `{row['data']}` | {name} | 0 | 0 | – | – | – |")
+            cells = row[name]
+            first = cells[feeds[0]]
+            if not first["windows"]:
+                lines.append(f"| `{row['data']}` | {name} | 0 | 0 | {' | '.join('–' for _ in feeds)} | – |")
                 continue
+            goes = " | ".join(f"{cells[f]['policy_goes']:.2f}" for f in feeds)
             lines.append(
-                f"| `{row['data']}` | {name} | {g['in_aggregate']} | {g['windows']} | "
-                f"{g['policy_goes']:.2f} | "
-                f"{g['policy_throttle']:.2f} / {g['policy_brake']:.2f} | "
-                f"{g['expert_throttle']:.2f} / {g['expert_brake']:.2f} |"
+                f"| `{row['data']}` | {name} | {first['in_aggregate']} | {first['windows']} | {goes} | "
+                f"{first['expert_throttle']:.2f} / {first['expert_brake']:.2f} |"
             )
     return "\n".join(lines) + "\n"
 
@@ -176,13 +219,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, default=HERE / "results" / "go_probe")
     parser.add_argument(
-        "--intervention", default="none", choices=INTERVENTIONS, help="what the control path is fed"
+        "--feeds", nargs="+", default=["none"], choices=FEEDS, help="what the control path is fed"
     )
     args = parser.parse_args(argv)
     if not (args.run / "policy.ckpt").is_file():
         parser.error(f"{args.run / 'policy.ckpt'} does not exist; --run takes a finished mtlfd-dagger run")
     torch.set_num_threads(args.threads)
-    results = run(args.run, args.data, args.windows, args.seed, args.intervention)
+    results = run(args.run, args.data, args.windows, args.seed, args.feeds)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
     args.out.with_suffix(".md").write_text(markdown(results))
