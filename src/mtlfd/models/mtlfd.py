@@ -229,29 +229,21 @@ class MTLfDNet(nn.Module):
             out["presence_logits"] = self.presence_head(head_in)
         if self.speed_head is not None:
             out["speed"] = self.speed_head(feature).squeeze(1)
-        values, presence, primitive_logits = self._aux_inputs(out, aux_override or {}, override_rows)
-        query = values if presence is None else torch.cat([values * presence, presence], dim=1)
+        given = self._aux_inputs(out, aux_override or {}, override_rows)
         aux_attention: dict[str, torch.Tensor] = {}
-        if self.control_input == "features":
-            control_in, aux_attention = self.fusion.auxiliary(obs, query, primitive_logits, **extra)
-        elif self.control_input == "split":  # the steer path reads the own predictions, as when driving
-            own_values, own_presence, own_logits = self._aux_inputs(out, {}, None)
-            own_query = (
-                own_values
-                if own_presence is None
-                else torch.cat([own_values * own_presence, own_presence], 1)
+        if self.control_input in ("features", "split"):
+            # split's steer path reads the own predictions, as when it drives; overrides reach the pedals
+            own = self._aux_inputs(out, {}, None) if self.pedal_head is not None and aux_override else given
+            values, presence, primitive_logits = own
+            control_in, aux_attention = self.fusion.auxiliary(
+                obs, _query(values, presence), primitive_logits, **extra
             )
-            control_in, aux_attention = self.fusion.auxiliary(obs, own_query, own_logits, **extra)
         else:
             residual = None if self.residual is None else self.residual(obs)
-            control_in = self._prediction_input(
-                query, primitive_logits, scaled_speed, command, speed, values, presence, residual
-            )
+            control_in = self._prediction_input(*given, scaled_speed, command, speed, residual)
         out["controls"] = self.control_head(control_in)
         if self.pedal_head is not None:
-            pedal_in = self._prediction_input(
-                query, primitive_logits, scaled_speed, command, speed, values, presence
-            )
+            pedal_in = self._prediction_input(*given, scaled_speed, command, speed)
             pedals = self.pedal_head(pedal_in)[:, 1:]
             out["controls"] = torch.cat([out["controls"][:, :1], pedals.to(out["controls"].dtype)], dim=1)
         out["attention"] = {**obs_attention, **aux_attention}
@@ -259,19 +251,19 @@ class MTLfDNet(nn.Module):
 
     def _prediction_input(
         self,
-        query: torch.Tensor,
+        values: torch.Tensor,
+        presence: torch.Tensor | None,
         primitive_logits: torch.Tensor,
         scaled_speed: torch.Tensor,
         command: torch.Tensor,
         speed: torch.Tensor,
-        values: torch.Tensor,
-        presence: torch.Tensor | None,
         residual: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """What a head on the predictions reads: the affordance query, the primitive probabilities, the
         scaled speed, the one-hot command, ``both``'s feature residual and, with ``idm_prior``, the prior
         brake (in that order, the one saved checkpoints were trained with); the primitives only with
         ``control_primitives``."""
+        query = _query(values, presence)
         one_hot = nn.functional.one_hot(command.long(), len(names.COMMANDS)).to(query.dtype)
         primitives = [torch.sigmoid(primitive_logits)] if self.control_primitives else []
         parts = [query, *primitives, scaled_speed.to(query.dtype), one_hot]
@@ -311,6 +303,12 @@ class MTLfDNet(nn.Module):
             return values, None, primitive_logits
         presence = pick(torch.sigmoid(own("presence_logits")), override.get("presence")) * keep
         return values, presence, primitive_logits
+
+
+def _query(values: torch.Tensor, presence: torch.Tensor | None) -> torch.Tensor:
+    """The affordance query of the control path: ``[values * presence, presence]``, or the values
+    without the presence head."""
+    return values if presence is None else torch.cat([values * presence, presence], dim=1)
 
 
 def _entry_class(entry: Any) -> Any:
